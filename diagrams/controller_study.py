@@ -10,8 +10,7 @@ import argparse
 import pathlib
 import sys
 
-from drake_quad.study import (CONFIGURATIONS, StudyConfig, run_study, study_markdown,
-                              write_outputs)
+from drake_quad_tools.study import CONFIGURATIONS, StudyConfig, run_study, study_markdown, write_outputs
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 

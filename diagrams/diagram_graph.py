@@ -13,7 +13,7 @@ import shutil
 import subprocess
 import sys
 
-from drake_quad.files import atomic_writer
+from drake_quad.outputs.files import atomic_writer
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "worlds" / "seed_case2.yaml"
@@ -32,10 +32,10 @@ def write_diagram_graph(scenario_path, stem, *, max_depth: int | None = None) ->
     Returns:
       the files written.
     """
-    from drake_quad.flight import build_flight_diagram
-    from drake_quad.planner import plan as make_plan
-    from drake_quad.scenario import load_scenario
-    from drake_quad.world import load_world
+    from drake_quad.planning.planner import plan as make_plan
+    from drake_quad.planning.world import load_world
+    from drake_quad.simulation.flight import build_flight_diagram
+    from drake_quad.simulation.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
     world = load_world(scenario.world)

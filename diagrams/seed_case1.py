@@ -4,12 +4,12 @@ Meshcat recording and the plots.
   python diagrams/seed_case1.py [--out DIR] [--duration S] [--no-html] [--no-plots]
 """
 
-import pathlib
 import sys
 
-from drake_quad.cli import fly_scenario_script
+from drake_quad.resources import bundled_path
+from drake_quad_tools.cli import fly_scenario_script
 
-SCENARIO = pathlib.Path(__file__).resolve().parent.parent / "worlds" / "seed_case1.yaml"
+SCENARIO = bundled_path("seed_case1.yaml")
 
 if __name__ == "__main__":
     sys.exit(fly_scenario_script(SCENARIO, sys.argv[1:], description=__doc__))

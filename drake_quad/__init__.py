@@ -1,20 +1,18 @@
 """drake_quad: plan and fly a quadrotor among box obstacles with Drake.
 
-The pipeline, one module per step:
-  world.py        world files (.yaml, .txt, .json) -> World
-  grid.py         World -> inflated voxel OccupancyGrid
-  search.py       Dijkstra / A* on the 26-connected grid
-  geometry.py     exact segment-versus-box tests; prune.py drops needless waypoints
-  minsnap.py      minimum-snap piecewise polynomials; timealloc.py optimizes segment times
-  planner.py      plan(): all of the above plus collision-driven waypoint insertion
-  plant.py        QuadrotorPlant, the 12-state model (LeafSystem)
-  se3_controller.py  geometric SE(3) tracking controller (LeafSystem)
-  feedback_linearization.py, backstepping.py  two more controllers, same ports
-  controller_timing.py  per-call and closed-loop hover timings of any controller
-  forces.py       timed external-force pulses (LeafSystem)
-  force_estimator.py  momentum-based external-force observer for the SE(3) controller
-  scenario.py     scenario files; flight.py builds the Diagram and simulates it
-  visualize.py, plots.py  Meshcat HTML recording and matplotlib figures
+The library, one subpackage per stage of the pipeline:
+  planning/     world files, occupancy grid, Dijkstra / A*, pruning, minimum snap, time
+                allocation, trajectory collision checks, plan()
+  control/      the controller contract (control/base.py) and the controllers: SE(3),
+                feedback linearization, integral backstepping, the force estimator
+  simulation/   the plant, force pulses, scenarios, the flight Diagram, metrics, the flight log
+  outputs/      Meshcat HTML recording, plots, atomic files
+  vehicle.py    vehicle parameters, state layout and rotor map (shared by all of the above)
+  resources.py  the bundled worlds and scenarios (importlib.resources)
+  errors.py     the exceptions, all derived from DrakeQuadError
+
+The command line, benchmarks, reference solvers and studies live in drake_quad_tools, which
+imports this package and is never imported by it.
 
 Names are imported lazily so that `import drake_quad` stays cheap.
 """
@@ -28,36 +26,40 @@ _EXPORTS = {
     "NoPathError": "errors",
     "PlanningError": "errors",
     "EulerSingularityError": "errors",
-    "Box": "world",
-    "World": "world",
-    "load_world": "world",
-    "OccupancyGrid": "grid",
-    "SearchResult": "search",
-    "find_path": "search",
-    "prune_path": "prune",
-    "MinSnapResult": "minsnap",
-    "min_snap": "minsnap",
-    "TimeAllocationResult": "timealloc",
-    "allocate_times": "timealloc",
-    "PlanConfig": "planner",
-    "Plan": "planner",
-    "plan": "planner",
-    "VehicleParams": "plant",
-    "QuadrotorPlant": "plant",
-    "Se3Gains": "se3_controller",
-    "Se3Controller": "se3_controller",
-    "ForcePulse": "forces",
-    "ExternalForceInjector": "forces",
-    "ForceEstimatorConfig": "force_estimator",
-    "ForceEstimator": "force_estimator",
-    "FeedbackLinearizationGains": "feedback_linearization",
-    "FeedbackLinearizationController": "feedback_linearization",
-    "BacksteppingGains": "backstepping",
-    "BacksteppingController": "backstepping",
-    "Scenario": "scenario",
-    "load_scenario": "scenario",
-    "FlightLog": "flight_log",
-    "fly": "flight",
+    "DrakeQuadError": "errors",
+    "InputError": "errors",
+    "FlightError": "errors",
+    "Controller": "control.base",
+    "Box": "planning.world",
+    "World": "planning.world",
+    "load_world": "planning.world",
+    "OccupancyGrid": "planning.grid",
+    "SearchResult": "planning.search",
+    "find_path": "planning.search",
+    "prune_path": "planning.prune",
+    "MinSnapResult": "planning.minsnap",
+    "min_snap": "planning.minsnap",
+    "TimeAllocationResult": "planning.timealloc",
+    "allocate_times": "planning.timealloc",
+    "PlanConfig": "planning.planner",
+    "Plan": "planning.planner",
+    "plan": "planning.planner",
+    "VehicleParams": "vehicle",
+    "QuadrotorPlant": "simulation.plant",
+    "Se3Gains": "control.se3",
+    "Se3Controller": "control.se3",
+    "ForcePulse": "simulation.forces",
+    "ExternalForceInjector": "simulation.forces",
+    "ForceEstimatorConfig": "control.force_estimator",
+    "ForceEstimator": "control.force_estimator",
+    "FeedbackLinearizationGains": "control.feedback_linearization",
+    "FeedbackLinearizationController": "control.feedback_linearization",
+    "BacksteppingGains": "control.backstepping",
+    "BacksteppingController": "control.backstepping",
+    "Scenario": "simulation.scenario",
+    "load_scenario": "simulation.scenario",
+    "FlightLog": "simulation.log",
+    "fly": "simulation.flight",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,25 +1,46 @@
-"""Exceptions raised by drake_quad, one per kind of failure a user can act on."""
+"""Exceptions raised by drake_quad, one per kind of failure a user can act on.
+
+Every one derives from DrakeQuadError. The command line maps InputError (bad input: a file, a
+key, a flag value) to exit code 2 and PlanningError (no path, no collision-free trajectory) to
+exit code 1; anything else is a bug and raises with its traceback.
+"""
 
 
-class WorldError(ValueError):
+class DrakeQuadError(Exception):
+    """Base class of every error drake_quad raises on purpose."""
+
+
+class InputError(DrakeQuadError, ValueError):
+    """Bad input: the message names the file, line, key or flag and what is wrong with it."""
+
+
+class WorldError(InputError):
     """A world file is unreadable or malformed; the message names the file and line or key."""
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file is unreadable or malformed; the message names the file and key."""
 
 
-class PointError(ValueError):
+class PointError(InputError):
     """A start or goal lies outside the bounds or inside an inflated obstacle."""
 
 
-class NoPathError(RuntimeError):
+class PlanningError(DrakeQuadError, RuntimeError):
+    """The planner could not produce a collision-free trajectory."""
+
+
+class NoPathError(PlanningError):
     """The graph search exhausted the free space without reaching the goal."""
 
 
-class PlanningError(RuntimeError):
-    """The trajectory could not be made collision-free."""
+class FlightError(DrakeQuadError, RuntimeError):
+    """The simulated vehicle reached a state its model or controller cannot handle."""
 
 
-class EulerSingularityError(RuntimeError):
+class EulerSingularityError(FlightError):
     """The Z-X-Y Euler angles reached cos(phi) ~ 0, where the body-rate map is singular."""
+
+
+class ControllerSingularityError(FlightError):
+    """A control law's desired attitude or inverse is undefined at the current state."""

@@ -16,10 +16,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad.plant import QuadrotorPlant
-from drake_quad.planner import plan
-from drake_quad.scenario import load_scenario
-from drake_quad.world import load_world
+from drake_quad.planning.planner import plan
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.scenario import load_scenario
 
 # The study's initial perturbation (Result section): position offset (m), velocity (m/s) and
 # Z-X-Y Euler angles (rad); body rates zero.

@@ -1,4 +1,4 @@
-"""Closed-loop tests of the integral backstepping controller (drake_quad.backstepping).
+"""Closed-loop tests of the integral backstepping controller (drake_quad.control.backstepping).
 
 The truths: the paper's closed-loop error equations per channel (Bouabdallah and Siegwart 2007),
   e1_dot = -c1 e1 - lambda chi + e2,  chi_dot = e1,  e2_dot = -e1 - c2 e2,
@@ -21,8 +21,8 @@ from closed_loop import (
     simulate,
 )
 
-from drake_quad.backstepping import BacksteppingController, BacksteppingGains
-from drake_quad.plant import VehicleParams
+from drake_quad.control.backstepping import BacksteppingController, BacksteppingGains
+from drake_quad.vehicle import VehicleParams
 
 # Integrator: error-controlled RK3; accuracy is its target (relative, per unit state).
 ACCURACY_HOVER = 1e-6

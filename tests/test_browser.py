@@ -19,11 +19,11 @@ from PIL import Image
 from pydrake.geometry import Meshcat
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad import visualize
-from drake_quad.flight_log import FlightLog
-from drake_quad.forces import ForcePulse
-from drake_quad.plant import VehicleParams
-from drake_quad.world import Box, World
+from drake_quad.outputs import recording as visualize
+from drake_quad.planning.world import Box, World
+from drake_quad.simulation.forces import ForcePulse
+from drake_quad.simulation.log import FlightLog
+from drake_quad.vehicle import VehicleParams
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from drake_quad.cli import main
+from drake_quad_tools.cli import main
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 
@@ -55,7 +55,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, code, message):
 def test_bad_world_file_exits_2_without_traceback(tmp_path):
     world = tmp_path / "broken.txt"
     world.write_text("boundary 0 0 0 10 10 10\nblock 1 1 1 2 2\n")
-    run = subprocess.run([sys.executable, "-m", "drake_quad.cli", "plan", str(world),
+    run = subprocess.run([sys.executable, "-m", "drake_quad_tools.cli", "plan", str(world),
                           "--out", str(tmp_path)], capture_output=True, text=True)
     assert run.returncode == 2
     assert "Traceback" not in run.stderr and "line 2" in run.stderr

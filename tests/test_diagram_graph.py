@@ -6,10 +6,10 @@ import shutil
 import subprocess
 import sys
 
-from drake_quad.flight import build_flight_diagram
-from drake_quad.planner import plan as make_plan
-from drake_quad.scenario import load_scenario
-from drake_quad.world import load_world
+from drake_quad.planning.planner import plan as make_plan
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.flight import build_flight_diagram
+from drake_quad.simulation.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "diagrams" / "diagram_graph.py"

@@ -1,4 +1,4 @@
-"""Closed-loop tests of the feedback-linearizing controller (drake_quad.feedback_linearization).
+"""Closed-loop tests of the feedback-linearizing controller (drake_quad.control.feedback_linearization).
 
 The truths: the designed linear error dynamics, solved analytically from the chosen poles
 (e(t) = sum_i c_i exp(lambda_i t)); a numpy construction of the attitude error; np.poly for the
@@ -19,12 +19,12 @@ from closed_loop import (
     simulate,
 )
 
-from drake_quad.feedback_linearization import (
+from drake_quad.control.feedback_linearization import (
     FeedbackLinearizationController,
     FeedbackLinearizationGains,
     characteristic_coefficients,
 )
-from drake_quad.plant import VehicleParams
+from drake_quad.vehicle import VehicleParams
 
 # Integrator: error-controlled RK3; accuracy is its target (relative, per unit state).
 ACCURACY_HOVER = 1e-6

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad.flight import fly, initial_state, simulate
-from drake_quad.planner import plan as make_plan
-from drake_quad.scenario import load_scenario
-from drake_quad.world import load_world
+from drake_quad.planning.planner import plan as make_plan
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.flight import fly, initial_state, simulate
+from drake_quad.simulation.scenario import load_scenario
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 
@@ -94,8 +94,8 @@ def test_seed_case2_fast_strikes_the_floor_and_reports_it():
 
 
 def test_collision_monitor_tests_the_chord_between_steps():
-    from drake_quad.flight import ChordChecker
-    from drake_quad.world import Box, World
+    from drake_quad.planning.world import Box, World
+    from drake_quad.simulation.flight import ChordChecker
 
     world = World(bounds_min=np.zeros(3), bounds_max=np.full(3, 10.0),
                   blocks=[Box(name="thin_wall", min=np.array([4.0, 0.0, 0.0]),

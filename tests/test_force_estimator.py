@@ -13,16 +13,17 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad.cli import main
+from drake_quad.control.force_estimator import ForceEstimator, ForceEstimatorConfig
+from drake_quad.control.se3 import Se3Controller
 from drake_quad.errors import ScenarioError
-from drake_quad.flight import build_flight_diagram, fly
-from drake_quad.force_estimator import ForceEstimator, ForceEstimatorConfig
-from drake_quad.forces import ExternalForceInjector, ForcePulse
-from drake_quad.planner import plan as make_plan
-from drake_quad.plant import QuadrotorPlant, VehicleParams
-from drake_quad.scenario import load_scenario
-from drake_quad.se3_controller import Se3Controller
-from drake_quad.world import load_world
+from drake_quad.planning.planner import plan as make_plan
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.flight import build_flight_diagram, fly
+from drake_quad.simulation.forces import ExternalForceInjector, ForcePulse
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.scenario import load_scenario
+from drake_quad.vehicle import VehicleParams
+from drake_quad_tools.cli import main
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 

@@ -1,4 +1,4 @@
-"""Tests of drake_quad.forces: pulse validation, the injector's output, and the impulse check."""
+"""Tests of drake_quad.simulation.forces: pulse validation, the injector's output, and the impulse check."""
 
 import math
 
@@ -8,8 +8,9 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_quad.forces import ExternalForceInjector, ForcePulse
-from drake_quad.plant import QuadrotorPlant, VehicleParams
+from drake_quad.simulation.forces import ExternalForceInjector, ForcePulse
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.vehicle import VehicleParams
 
 # Velocity change within 0.1% of the pulses' total impulse / m.
 IMPULSE_RELATIVE_TOL = 1e-3

@@ -7,8 +7,8 @@ import pytest
 import scipy.ndimage
 
 from drake_quad import OccupancyGrid, load_world
-from drake_quad.geometry import inflate_boxes, segment_is_free
-from drake_quad.world import Box, World
+from drake_quad.planning.geometry import inflate_boxes, segment_is_free
+from drake_quad.planning.world import Box, World
 
 WORLDS = Path(__file__).resolve().parents[1] / "worlds"
 DESIGNED_WORLDS = ["seed_scene.yaml", "forest.yaml", "over_under.yaml", "maze.yaml", "city.yaml",

@@ -1,4 +1,4 @@
-"""Tests of drake_quad.minsnap against independent truths.
+"""Tests of drake_quad.planning.minsnap against independent truths.
 
 Independent references used here: a dense KKT system over all 10K polynomial coefficients
 (built in this file from the coefficient-level constraints, not from the boundary-derivative
@@ -11,14 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from drake_quad.minsnap import (
-    min_snap,
-    min_snap_dense_inverse,
-    min_snap_kkt_reference,
-    random_problem,
-    snap_cost_and_gradient,
-    solve_min_snap,
-)
+from drake_quad.planning.minsnap import min_snap, snap_cost_and_gradient, solve_min_snap
+from drake_quad_tools.reference import min_snap_dense_inverse, min_snap_kkt_reference, random_problem
 
 CONTINUITY_RTOL = 1e-8  # derivative jump at a break / magnitude of the terms summed
 WAYPOINT_ATOL_M = 1e-9  # position error at a waypoint (m), coordinates in [0, 10]

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 
-import drake_quad.planner as planner_module
+import drake_quad.planning.planner as planner_module
 from drake_quad.errors import PlanningError
-from drake_quad.planner import PlanConfig, plan, plan_to_dict
-from drake_quad.trajectory_collision import Collision
-from drake_quad.world import Box, World, load_world
+from drake_quad.planning.planner import PlanConfig, plan, plan_to_dict
+from drake_quad.planning.trajectory_collision import Collision
+from drake_quad.planning.world import Box, World, load_world
 
 SEED_SCENE = Path(__file__).resolve().parents[1] / "worlds" / "seed_scene.yaml"
 # Dense sampling of a trajectory for the independent collision check (s between samples).

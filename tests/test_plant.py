@@ -1,4 +1,4 @@
-"""Tests of drake_quad.plant against pydrake.examples.QuadrotorPlant and closed-form truths."""
+"""Tests of drake_quad.simulation.plant against pydrake.examples.QuadrotorPlant and closed-form truths."""
 
 import dataclasses
 import math
@@ -13,13 +13,8 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_quad.errors import EulerSingularityError
-from drake_quad.plant import (
-    QuadrotorPlant,
-    VehicleParams,
-    benchmark_plant,
-    inverse_mixer_matrix,
-    mixer_matrix,
-)
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix, mixer_matrix
 
 # Derivatives of the two plants at the same physical state.
 DERIVATIVE_TOL = 1e-9
@@ -334,9 +329,3 @@ def test_plant_copies_params():
     params.mass_kg = 100.0
     params.inertia_kg_m2[0] = 1.0
     assert plant.params == VehicleParams()
-
-
-def test_benchmark_plant_returns_numbers():
-    result = benchmark_plant(num_calls=50, sim_duration_s=0.1)
-    assert result["derivative_us_per_call"] > 0.0
-    assert result["hover_derivative_evaluations"] > 0

@@ -1,4 +1,4 @@
-"""Tests of drake_quad.plots: the PNGs exist and are real images, and the plotted numbers equal
+"""Tests of drake_quad.outputs.plots: the PNGs exist and are real images, and the plotted numbers equal
 closed-form values of a synthetic flight built here (no planning or simulation)."""
 
 import math
@@ -9,10 +9,10 @@ import pytest
 from PIL import Image
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad import plots
-from drake_quad.flight_log import FlightLog
-from drake_quad.forces import ForcePulse
-from drake_quad.world import Box, World
+from drake_quad.outputs import plots
+from drake_quad.planning.world import Box, World
+from drake_quad.simulation.forces import ForcePulse
+from drake_quad.simulation.log import FlightLog
 
 DURATION_S = 8.0
 LOG_RATE_HZ = 100.0

@@ -9,14 +9,14 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from drake_quad import OccupancyGrid, prune_path
-from drake_quad.geometry import (
+from drake_quad.planning.geometry import (
     boxes_containing,
     inflate_boxes,
     segment_box_hits,
     segment_is_free,
     segments_box_hits,
 )
-from drake_quad.world import Box, World
+from drake_quad.planning.world import Box, World
 
 # Dense sampling of a segment: SAMPLES points at spacing h = 1/(SAMPLES-1) in t.
 SAMPLES = 2001

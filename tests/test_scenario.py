@@ -6,7 +6,7 @@ import pathlib
 import pytest
 
 from drake_quad.errors import ScenarioError
-from drake_quad.scenario import SEED_FORCE_PULSES, load_scenario
+from drake_quad.simulation.scenario import SEED_FORCE_PULSES, load_scenario
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 

@@ -12,14 +12,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_quad.plant import QuadrotorPlant, VehicleParams, mixer_matrix
-from drake_quad.rotations import euler_zxy_from_rotation
-from drake_quad.se3_controller import (
+from drake_quad.control.se3 import (
     Se3Controller,
     Se3ControllerSingularityError,
     Se3Gains,
     desired_attitude_and_derivatives,
 )
+from drake_quad.rotations import euler_zxy_from_rotation
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.vehicle import VehicleParams, mixer_matrix
 
 # Finite-difference check: the largest entry-wise gap between the analytic Rdot_des / Rddot_des and
 # 5-point central differences of R_des along the simulated closed loop.

@@ -11,9 +11,10 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from drake_quad.errors import NoPathError, PointError
-from drake_quad.grid import OccupancyGrid
-from drake_quad.search import SearchResult, find_path, reference_astar_python
-from drake_quad.world import Box, World, load_world
+from drake_quad.planning.grid import OccupancyGrid
+from drake_quad.planning.search import SearchResult, find_path
+from drake_quad.planning.world import Box, World, load_world
+from drake_quad_tools.reference import reference_astar_python
 
 # Optimal lengths agree to this (metres); they are sums of the same step costs in another order.
 LENGTH_TOL_M = 1e-9

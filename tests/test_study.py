@@ -11,12 +11,24 @@ import sys
 import numpy as np
 import pytest
 
-from drake_quad.scenario import load_scenario
-from drake_quad.study import (SEED_CASE1_PATH, SWEEP_HEADER, WALL_TIME_KEYS, StudyConfig,
-                              feedback_linearization_hover_offset_m, hover_offset_m,
-                              perturbed_scenario, random_case, random_cases, run_serial,
-                              run_study, study_markdown, sweep_tasks, without_wall_times,
-                              write_outputs)
+from drake_quad.simulation.scenario import load_scenario
+from drake_quad_tools.study import (
+    SEED_CASE1_PATH,
+    SWEEP_HEADER,
+    WALL_TIME_KEYS,
+    StudyConfig,
+    feedback_linearization_hover_offset_m,
+    hover_offset_m,
+    perturbed_scenario,
+    random_case,
+    random_cases,
+    run_serial,
+    run_study,
+    study_markdown,
+    sweep_tasks,
+    without_wall_times,
+    write_outputs,
+)
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 

@@ -1,4 +1,4 @@
-"""Tests of drake_quad.timealloc against independent truths.
+"""Tests of drake_quad.planning.timealloc against independent truths.
 
 References: the closed-form optimal duration of one rest-to-rest segment, the seed's
 procedure re-derived step by step, the first-order optimality (KKT) conditions, the
@@ -8,8 +8,8 @@ T^-7 scaling law behind total_duration, and the seed method's own result (fast <
 import numpy as np
 import pytest
 
-from drake_quad.minsnap import min_snap, solve_min_snap
-from drake_quad.timealloc import (
+from drake_quad.planning.minsnap import min_snap, solve_min_snap
+from drake_quad.planning.timealloc import (
     DEFAULT_MIN_DURATION_S,
     SEED_ALPHA,
     allocate_times,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
-from drake_quad.trajectory_collision import (
+from drake_quad.planning.trajectory_collision import (
     CONTACT_TOLERANCE_M,
     find_collisions,
     first_collision_per_segment,
@@ -33,7 +33,7 @@ def _line(p0, v, duration):
 
 def _random_segments(rng, num_segments):
     """Random degree-9 segments: Bernstein control points in [0, 10]^3, durations in [0.5, 3] s."""
-    from drake_quad.trajectory_collision import _BERNSTEIN
+    from drake_quad.planning.trajectory_collision import _BERNSTEIN
 
     durations = rng.uniform(0.5, 3.0, num_segments)
     control_points = rng.uniform(0.0, 10.0, (num_segments, 3, 10))

@@ -1,4 +1,4 @@
-"""Tests of drake_quad.visualize: the Meshcat scene and recording, read back from the HTML.
+"""Tests of drake_quad.outputs.recording: the Meshcat scene and recording, read back from the HTML.
 
 The HTML that Meshcat's StaticHtml writes carries every scene command as a base64 msgpack
 message; the tests decode those messages (a small msgpack reader below) and compare the
@@ -17,11 +17,11 @@ from pydrake.geometry import Meshcat
 from pydrake.trajectories import PiecewisePolynomial
 from scipy.spatial.transform import Rotation
 
-from drake_quad import visualize
-from drake_quad.flight_log import FlightLog
-from drake_quad.forces import ForcePulse
-from drake_quad.plant import VehicleParams
-from drake_quad.world import Box, World
+from drake_quad.outputs import recording as visualize
+from drake_quad.planning.world import Box, World
+from drake_quad.simulation.forces import ForcePulse
+from drake_quad.simulation.log import FlightLog
+from drake_quad.vehicle import VehicleParams
 
 FLIGHT_DURATION_S = 6.0
 LOG_RATE_HZ = 100.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drake_quad import World, WorldError, load_world
-from drake_quad.world import DEFAULT_RGBA
+from drake_quad.planning.world import DEFAULT_RGBA
 
 WORLDS = Path(__file__).resolve().parents[1] / "worlds"
 

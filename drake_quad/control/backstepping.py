@@ -1,0 +1,402 @@
+"""Integral backstepping tracking controller of the quadrotor, as a LeafSystem.
+
+Source: S. Bouabdallah and R. Siegwart, "Full control of a quadrotor", IEEE/RSJ International
+Conference on Intelligent Robots and Systems (IROS 2007), pp. 153-158, its "Integral
+Backstepping" control section (attitude, altitude and position of the OS4 quadrotor). For each
+controlled coordinate x1 with reference x1d the paper's design reads:
+    e1 = x1d - x1,                chi = int e1 dt                          (tracking error)
+    x2d = c1 e1 + x1d_dot + lambda chi                                   (virtual velocity)
+    e2 = x2d - x1_dot
+    x1_ddot_cmd = x1d_ddot + (1 - c1^2 + lambda) e1 + (c1 + c2) e2 - c1 lambda chi      (BS)
+With x1_ddot = x1_ddot_cmd the errors obey
+    e1_dot = -c1 e1 - lambda chi + e2,   chi_dot = e1,   e2_dot = -e1 - c2 e2,
+V = (e1^2 + lambda chi^2 + e2^2)/2 has V_dot = -c1 e1^2 - c2 e2^2, and the characteristic
+polynomial per channel is s^3 + (c1 + c2) s^2 + (c1 c2 + 1 + lambda) s + lambda c2.
+
+The paper's channels and what differs here:
+- Altitude: u1 = m (g + z_ddot_cmd) / (c(phi) c(theta)) (paper's U1 law; c(phi) c(theta) is the
+  z component of z_B for Z-Y-X and for our Z-X-Y angles alike). c(phi) c(theta) is floored at
+  BacksteppingGains.min_tilt_cosine.
+- Horizontal position: the paper drives x, y through the required thrust direction (its u_x,
+  u_y with the actual yaw). Here the three position channels give a_cmd by (BS), the thrust
+  vector F = m (a_cmd + g e3), and the desired roll and pitch are the exact Z-X-Y inversion of
+  F/|F| at the vehicle's actual yaw psi: with G = Rz(-psi) F,
+      phi_d = atan2(-G_y, G_z),   theta_d = atan2(G_x, sqrt(G_y^2 + G_z^2))
+  (Rz(psi) Rx(phi_d) Ry(theta_d) e3 = F/|F|), so once the attitude has converged u1 z_B = F
+  exactly and the position error obeys (BS).
+- Attitude: the paper applies (BS) to roll, pitch and yaw of a small-angle model (Euler rates
+  taken as body rates). Here (BS) gives eta_ddot_cmd for eta = (phi, theta, psi) and the full
+  Z-X-Y kinematics w = W(phi, theta) eta_dot (seed, Implementation section) maps it to the
+  body: wdot_cmd = W eta_ddot_cmd + Wdot eta_dot, M = I wdot_cmd + w x I w (the paper's
+  gyroscopic terms; rotor gyroscopic effects are not modelled by the plant).
+- The attitude channel needs phi_d, theta_d and their first two derivatives. They come in
+  closed form from F, Fdot, Fddot and psi, psi_dot, psi_ddot: Fdot and Fddot differentiate
+  a_cmd along the model, using the model's acceleration a = u1 z_B/m - g e3 and jerk
+  (u1_dot z_B + u1 zdot_B)/m from the state (no finite differences), and psi_ddot is the yaw
+  channel's command (the yaw loop does not depend on phi_d, theta_d, so it is computed first).
+
+Rotor thrust demand. Tracking Z-X-Y roll on a pitched body needs a body yaw acceleration
+(w_z = s(theta) phi_dot + c(phi) c(theta) psi_dot), and the yaw moment authority is small
+(M_z = c_tf (f1 - f2 + f3 - f4), c_tf = 0.8 mm): from the seed's initial perturbation (10
+degrees on each Euler angle) the default gains ask for rotor thrusts of about -24 ... 28 N at
+t = 0 (hover 3.6 N), unsaturated unless the plant's limits are set.
+
+Controller state (continuous, DeclareContinuousState, 6 entries): the integrals chi of the
+tracking errors, [chi_x, chi_y, chi_z (m s), chi_phi, chi_theta, chi_psi (rad s)], starting
+at 0. The rotor thrusts are computed from this state and both inputs (direct feedthrough).
+
+Attitude error output: Psi = 1/2 tr(I - R_des^T R) with R_des the controller's own desired
+attitude: z_B,des = F/|F| and Z-X-Y yaw psi_d (the seed's construction from z_B,des and
+x_C = (c psi_d, s psi_d, 0)); this equals Rz(psi_d) Rx(phi_d) Ry(theta_d) when psi = psi_d.
+
+Angles are Z-X-Y (drake_quad.rotations), the paper's are Z-Y-X; the yaw error is wrapped to
+[-pi, pi). The hot path uses plain float arithmetic (no numpy on 3-vectors).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.errors import ControllerSingularityError, EulerSingularityError
+from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
+from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+
+# |cos(phi)| below which the Euler-rate map counts as singular (as in plant.py).
+_EULER_SINGULARITY_COS = 1e-6
+# Below this |(G_y, G_z)| (N) the desired roll is undefined (zero or horizontal thrust vector).
+_MIN_TILT_FORCE_N = 1e-9
+
+INTEGRAL_STATE_SIZE = 6
+
+
+class BacksteppingSingularityError(ControllerSingularityError):
+    """The desired roll is undefined: the commanded thrust vector has no y-z component."""
+
+
+@dataclass
+class BacksteppingGains:
+    """Gains c1, c2 (1/s) and lambda (1/s^2) of the integral backstepping law (module docstring).
+
+    Per channel the closed loop is s^3 + (c1 + c2) s^2 + (c1 c2 + 1 + lambda) s + lambda c2.
+    """
+
+    # Horizontal position x, y: poles -1.30, -3.35 +- 1.03j (1/s). The stiffness against a
+    # force, m (1 + lambda + c1 c2) = 31 N/m, keeps seed case 2's 6 N pulse to 0.16 m.
+    position_c1_per_s: float = 4.0
+    position_c2_per_s: float = 4.0
+    position_lambda_per_s2: float = 4.0
+    # Altitude z: the same poles.
+    altitude_c1_per_s: float = 4.0
+    altitude_c2_per_s: float = 4.0
+    altitude_lambda_per_s2: float = 4.0
+    # Roll and pitch: poles -5.6, -3.2 +- 3.0j (1/s). No time-scale separation from the position
+    # loop is needed (phi_d, theta_d and their derivatives are exact), and faster poles cost
+    # rotor thrust: the Z-X-Y roll couples into the weak yaw axis (w_z = s(theta) phi_dot + ...),
+    # so from the seed's 10 degree initial tilt c = 10, lambda = 50 ask for rotor thrusts of
+    # about +-45 N at t = 0, these about +-28 N.
+    attitude_c1_per_s: float = 6.0
+    attitude_c2_per_s: float = 6.0
+    attitude_lambda_per_s2: float = 18.0
+    # Yaw: poles -0.43, -0.78 +- 1.31j (1/s); slow because the yaw moment authority is small
+    # (c_tf = 0.8 mm of torque per newton).
+    yaw_c1_per_s: float = 1.0
+    yaw_c2_per_s: float = 1.0
+    yaw_lambda_per_s2: float = 1.0
+    # Floor on c(phi) c(theta) in the altitude law u1 = m (g + z_ddot_cmd) / (c(phi) c(theta)).
+    min_tilt_cosine: float = 0.1
+
+    def validate(self) -> "BacksteppingGains":
+        """Raises ValueError naming the offending field and value; returns self when valid."""
+        _check_gains(self)
+        return self
+
+
+_GAIN_NAMES = ("position_c1_per_s", "position_c2_per_s", "position_lambda_per_s2",
+               "altitude_c1_per_s", "altitude_c2_per_s", "altitude_lambda_per_s2",
+               "attitude_c1_per_s", "attitude_c2_per_s", "attitude_lambda_per_s2",
+               "yaw_c1_per_s", "yaw_c2_per_s", "yaw_lambda_per_s2")
+
+
+def _check_gains(gains: BacksteppingGains) -> None:
+    for name in _GAIN_NAMES:
+        value = getattr(gains, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"BacksteppingGains.{name} must be a number, got {value!r}")
+        # lambda = 0 (no integral action) is allowed; c1, c2 must be positive.
+        low_ok = value >= 0.0 if name.endswith("lambda_per_s2") else value > 0.0
+        if not (math.isfinite(value) and low_ok):
+            bound = ">= 0" if name.endswith("lambda_per_s2") else "> 0"
+            raise ValueError(f"BacksteppingGains.{name} must be finite and {bound}, got {value!r}")
+    floor = gains.min_tilt_cosine
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not (0.0 < floor <= 1.0):
+        raise ValueError(f"BacksteppingGains.min_tilt_cosine must be in (0, 1], got {floor!r}")
+
+
+def _channel(c1, c2, lam):
+    """(c1, lambda, k_e1 = 1 - c1^2 + lambda, k_e2 = c1 + c2, k_chi = c1 lambda) of (BS); c2
+    enters the law only through k_e2."""
+    return (c1, lam, 1.0 - c1 * c1 + lam, c1 + c2, c1 * lam)
+
+
+def _law_constants(vehicle: VehicleParams, gains: BacksteppingGains) -> tuple:
+    vehicle.validate()
+    _check_gains(gains)
+    I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
+    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), I_xx, I_yy, I_zz,
+            _channel(gains.position_c1_per_s, gains.position_c2_per_s, gains.position_lambda_per_s2),
+            _channel(gains.altitude_c1_per_s, gains.altitude_c2_per_s, gains.altitude_lambda_per_s2),
+            _channel(gains.attitude_c1_per_s, gains.attitude_c2_per_s, gains.attitude_lambda_per_s2),
+            _channel(gains.yaw_c1_per_s, gains.yaw_c2_per_s, gains.yaw_lambda_per_s2),
+            float(gains.min_tilt_cosine))
+
+
+def _atan2_with_derivatives(n, n_dot, n_ddot, d, d_dot, d_ddot):
+    """Returns f = atan2(n, d) and its first two time derivatives, given those of n and d.
+
+    f_dot = (n_dot d - n d_dot)/r2 with r2 = n^2 + d^2; f_ddot by the quotient rule.
+    """
+    r2 = n * n + d * d
+    num = n_dot * d - n * d_dot
+    f_dot = num / r2
+    num_dot = n_ddot * d - n * d_ddot
+    r2_dot = 2.0 * (n * n_dot + d * d_dot)
+    f_ddot = (num_dot * r2 - num * r2_dot) / (r2 * r2)
+    return math.atan2(n, d), f_dot, f_ddot
+
+
+def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
+                        position, altitude, attitude, yaw, min_tilt_cosine):
+    """The control law on floats (module docstring).
+
+    chi: the 6 integral states. Returns (u1 (N), M_B (N m, 3-tuple), chi_dot (6-tuple),
+    F (thrust vector in W, N, 3-tuple)).
+    """
+    px, py, pz, vx, vy, vz, phi, theta, psi, w_x, w_y, w_z = state
+    (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
+     psi_d, psi_d_dot, psi_d_ddot) = desired
+    chi_x, chi_y, chi_z, chi_phi, chi_theta, chi_psi = chi
+
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    if abs(cphi) < _EULER_SINGULARITY_COS:
+        raise EulerSingularityError(
+            f"backstepping: Z-X-Y Euler singularity, |cos(phi)| < {_EULER_SINGULARITY_COS:g} "
+            f"(phi = {phi!r} rad); state = {list(state)!r}"
+        )
+    cth, sth = math.cos(theta), math.sin(theta)
+    r0, r1, r2 = rotation_rows_from_euler_zxy(phi, theta, psi)
+    # Euler rates eta_dot = W^-1 w (plant.py).
+    phi_dot = cth * w_x + sth * w_z
+    psi_dot = (cth * w_z - sth * w_x) / cphi
+    theta_dot = w_y - sphi * psi_dot
+
+    # ---- Position channels (BS): a_cmd, and its derivatives along the model. ----------------
+    c1p, lamp, kep, k2p, kcp = position
+    c1z, lamz, kez, k2z, kcz = altitude
+    e1x, e1y, e1z = pdx - px, pdy - py, pdz - pz
+    e2x = c1p * e1x + vdx + lamp * chi_x - vx
+    e2y = c1p * e1y + vdy + lamp * chi_y - vy
+    e2z = c1z * e1z + vdz + lamz * chi_z - vz
+    acx = adx + kep * e1x + k2p * e2x - kcp * chi_x
+    acy = ady + kep * e1y + k2p * e2y - kcp * chi_y
+    acz = adz + kez * e1z + k2z * e2z - kcz * chi_z
+    Fx, Fy, Fz = m * acx, m * acy, m * (acz + g)
+
+    # Altitude law (paper's U1), z_B,z = c(phi) c(theta) floored.
+    b3x, b3y, b3z = r0[2], r1[2], r2[2]
+    tilt = b3z if b3z > min_tilt_cosine else min_tilt_cosine
+    u1 = Fz / tilt
+    inv_m = 1.0 / m
+    # Model acceleration a = u1 z_B / m - g e3.
+    u1_m = u1 * inv_m
+    ax, ay, az = u1_m * b3x, u1_m * b3y, u1_m * b3z - g
+    # e1_dot = v_d - v;  e2_dot = c1 e1_dot + a_d + lambda e1 - a.
+    e1x_d, e1y_d, e1z_d = vdx - vx, vdy - vy, vdz - vz
+    e2x_d = c1p * e1x_d + adx + lamp * e1x - ax
+    e2y_d = c1p * e1y_d + ady + lamp * e1y - ay
+    e2z_d = c1z * e1z_d + adz + lamz * e1z - az
+    Fx_d = m * (jdx + kep * e1x_d + k2p * e2x_d - kcp * e1x)
+    Fy_d = m * (jdy + kep * e1y_d + k2p * e2y_d - kcp * e1y)
+    Fz_d = m * (jdz + kez * e1z_d + k2z * e2z_d - kcz * e1z)
+    # zdot_B = R (w x e3) = R (w_y, -w_x, 0); u1_dot from u1 = F_z / z_B,z.
+    b3x_d = r0[0] * w_y - r0[1] * w_x
+    b3y_d = r1[0] * w_y - r1[1] * w_x
+    b3z_d = r2[0] * w_y - r2[1] * w_x
+    if b3z > min_tilt_cosine:
+        u1_d = (Fz_d - u1 * b3z_d) / b3z
+    else:
+        u1_d = Fz_d / tilt
+    # Model jerk j = (u1_dot z_B + u1 zdot_B) / m.
+    jx = (u1_d * b3x + u1 * b3x_d) * inv_m
+    jy = (u1_d * b3y + u1 * b3y_d) * inv_m
+    jz = (u1_d * b3z + u1 * b3z_d) * inv_m
+    # e1_ddot = a_d - a;  e2_ddot = c1 e1_ddot + j_d + lambda e1_dot - j.
+    e1x_dd, e1y_dd, e1z_dd = adx - ax, ady - ay, adz - az
+    e2x_dd = c1p * e1x_dd + jdx + lamp * e1x_d - jx
+    e2y_dd = c1p * e1y_dd + jdy + lamp * e1y_d - jy
+    e2z_dd = c1z * e1z_dd + jdz + lamz * e1z_d - jz
+    Fx_dd = m * (sdx + kep * e1x_dd + k2p * e2x_dd - kcp * e1x_d)
+    Fy_dd = m * (sdy + kep * e1y_dd + k2p * e2y_dd - kcp * e1y_d)
+    Fz_dd = m * (sdz + kez * e1z_dd + k2z * e2z_dd - kcz * e1z_d)
+
+    # ---- Yaw channel (BS) first: its command is the yaw acceleration the tilt inversion needs.
+    c1y_, lamy, key, k2y, kcy = yaw
+    e1_psi = wrap_angle(psi_d - psi)
+    e2_psi = c1y_ * e1_psi + psi_d_dot + lamy * chi_psi - psi_dot
+    psi_ddot_cmd = psi_d_ddot + key * e1_psi + k2y * e2_psi - kcy * chi_psi
+
+    # ---- Tilt inversion at the actual yaw: G = Rz(-psi) F, and derivatives. ------------------
+    c_psi, s_psi = math.cos(psi), math.sin(psi)
+    Gx, Gy, Gz = c_psi * Fx + s_psi * Fy, -s_psi * Fx + c_psi * Fy, Fz
+    Hx, Hy = c_psi * Fx_d + s_psi * Fy_d, -s_psi * Fx_d + c_psi * Fy_d
+    # G_dot = H + psi_dot J(G), J(v) = (v_y, -v_x, 0).
+    Gx_d, Gy_d, Gz_d = Hx + psi_dot * Gy, Hy - psi_dot * Gx, Fz_d
+    # G_ddot = Rz(-psi) F_ddot + psi_dot J(H) + psi_ddot J(G) + psi_dot J(G_dot).
+    Gx_dd = c_psi * Fx_dd + s_psi * Fy_dd + psi_dot * Hy + psi_ddot_cmd * Gy + psi_dot * Gy_d
+    Gy_dd = -s_psi * Fx_dd + c_psi * Fy_dd - psi_dot * Hx - psi_ddot_cmd * Gx - psi_dot * Gx_d
+    Gz_dd = Fz_dd
+    rho2 = Gy * Gy + Gz * Gz
+    if not rho2 > _MIN_TILT_FORCE_N * _MIN_TILT_FORCE_N:
+        raise BacksteppingSingularityError(
+            f"backstepping: the thrust vector F = {(Fx, Fy, Fz)!r} N has no component across the "
+            f"body x axis at yaw {psi!r} rad; the desired roll is undefined"
+        )
+    phi_d, phi_d_dot, phi_d_ddot = _atan2_with_derivatives(-Gy, -Gy_d, -Gy_dd, Gz, Gz_d, Gz_dd)
+    rho = math.sqrt(rho2)
+    rho_d = (Gy * Gy_d + Gz * Gz_d) / rho
+    rho_dd = (Gy_d * Gy_d + Gy * Gy_dd + Gz_d * Gz_d + Gz * Gz_dd - rho_d * rho_d) / rho
+    theta_d, theta_d_dot, theta_d_ddot = _atan2_with_derivatives(Gx, Gx_d, Gx_dd, rho, rho_d, rho_dd)
+
+    # ---- Roll and pitch channels (BS). ---------------------------------------------------
+    c1a, lama, kea, k2a, kca = attitude
+    e1_phi = phi_d - phi
+    e1_theta = theta_d - theta
+    e2_phi = c1a * e1_phi + phi_d_dot + lama * chi_phi - phi_dot
+    e2_theta = c1a * e1_theta + theta_d_dot + lama * chi_theta - theta_dot
+    phi_ddot_cmd = phi_d_ddot + kea * e1_phi + k2a * e2_phi - kca * chi_phi
+    theta_ddot_cmd = theta_d_ddot + kea * e1_theta + k2a * e2_theta - kca * chi_theta
+
+    # wdot_cmd = W eta_ddot_cmd + Wdot eta_dot, W = [[c th, 0, -c ph s th], [0, 1, s ph],
+    # [s th, 0, c ph c th]].
+    Wdot_eta_x = -sth * theta_dot * phi_dot + (sphi * sth * phi_dot - cphi * cth * theta_dot) * psi_dot
+    Wdot_eta_y = cphi * phi_dot * psi_dot
+    Wdot_eta_z = cth * theta_dot * phi_dot - (sphi * cth * phi_dot + cphi * sth * theta_dot) * psi_dot
+    wdot_x = cth * phi_ddot_cmd - cphi * sth * psi_ddot_cmd + Wdot_eta_x
+    wdot_y = theta_ddot_cmd + sphi * psi_ddot_cmd + Wdot_eta_y
+    wdot_z = sth * phi_ddot_cmd + cphi * cth * psi_ddot_cmd + Wdot_eta_z
+
+    # M = I wdot_cmd + w x I w (I diagonal).
+    M_x = I_xx * wdot_x + (I_zz - I_yy) * w_y * w_z
+    M_y = I_yy * wdot_y + (I_xx - I_zz) * w_z * w_x
+    M_z = I_zz * wdot_z + (I_yy - I_xx) * w_x * w_y
+    chi_dot = (e1x, e1y, e1z, e1_phi, e1_theta, e1_psi)
+    return u1, (M_x, M_y, M_z), chi_dot, (Fx, Fy, Fz)
+
+
+class BacksteppingController(LeafSystem):
+    """Integral backstepping (Bouabdallah and Siegwart 2007, IROS), see the module docstring.
+
+    .. pydrake_system::
+
+        name: BacksteppingController
+        input_ports:
+        - state
+        - desired
+        output_ports:
+        - rotor_thrusts
+        - attitude_error
+
+    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
+    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
+    rotor_thrusts (4, N): inverse mixer of [u1, M_B]; unsaturated.
+    attitude_error (1): Psi = 1/2 tr(I - R_des^T R), z_B,des = F/|F|, yaw psi_d.
+    Continuous state (6): integrals of the tracking errors [x, y, z (m s), phi, theta, psi (rad s)].
+    """
+
+    def __init__(self, *, vehicle: VehicleParams, gains: BacksteppingGains | None = None):
+        super().__init__()
+        gains = BacksteppingGains() if gains is None else gains
+        self._constants = _law_constants(vehicle, gains)
+        self._vehicle = vehicle
+        self._gains = gains
+        inverse_mixer = np.asarray(inverse_mixer_matrix(vehicle), dtype=float)
+        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
+
+        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
+        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
+        self.DeclareContinuousState(INTEGRAL_STATE_SIZE)
+        # One evaluation of the law feeds both outputs and the integral derivatives:
+        # (rotor thrusts (4 floats), thrust vector F (3 floats, N, W), chi_dot (6 floats)).
+        # Psi is computed from F only when attitude_error is evaluated (at log samples), not on
+        # every evaluation of the law.
+        self._law_cache = self.DeclareCacheEntry(
+            description="integral backstepping law",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(((0.0,) * 4, (0.0,) * 3, (0.0,) * 6)), calc=self._CalcLaw
+            ),
+            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(), self.xc_ticket()},
+        )
+        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
+            "rotor_thrusts", 4, self.CalcRotorThrusts, prerequisites_of_calc={self._law_cache.ticket()}
+        )
+        self._attitude_error_port = self.DeclareVectorOutputPort(
+            "attitude_error", 1, self.CalcAttitudeError, prerequisites_of_calc={self._law_cache.ticket()}
+        )
+
+    @property
+    def vehicle(self) -> VehicleParams:
+        return self._vehicle
+
+    @property
+    def gains(self) -> BacksteppingGains:
+        return self._gains
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_desired_input_port(self):
+        return self._desired_port
+
+    def get_rotor_thrusts_output_port(self):
+        return self._rotor_thrusts_port
+
+    def get_attitude_error_output_port(self):
+        return self._attitude_error_port
+
+    def set_integral_state(self, context, chi) -> None:
+        """Sets the 6 error integrals [x, y, z (m s), phi, theta, psi (rad s)] in this system's context."""
+        values = np.asarray(chi, dtype=float).reshape(-1)
+        if values.shape != (INTEGRAL_STATE_SIZE,) or not np.all(np.isfinite(values)):
+            raise ValueError(
+                f"BacksteppingController.set_integral_state: need {INTEGRAL_STATE_SIZE} finite values, got {chi!r}")
+        context.SetContinuousState(values)
+
+    def _CalcLaw(self, context, abstract_value):
+        state = self._state_port.Eval(context).tolist()
+        desired = self._desired_port.Eval(context).tolist()
+        chi = context.get_continuous_state_vector().CopyToVector().tolist()
+        u1, M, chi_dot, F = _backstepping_terms(state, desired, chi, *self._constants)
+        r0, r1, r2, r3 = self._inverse_mixer_rows
+        thrusts = (
+            r0[0] * u1 + r0[1] * M[0] + r0[2] * M[1] + r0[3] * M[2],
+            r1[0] * u1 + r1[1] * M[0] + r1[2] * M[1] + r1[3] * M[2],
+            r2[0] * u1 + r2[1] * M[0] + r2[2] * M[1] + r2[3] * M[2],
+            r3[0] * u1 + r3[1] * M[0] + r3[2] * M[1] + r3[3] * M[2],
+        )
+        abstract_value.set_value((thrusts, F, chi_dot))
+
+    def CalcRotorThrusts(self, context, output: BasicVector):
+        output.SetFromVector(self._law_cache.Eval(context)[0])
+
+    def CalcAttitudeError(self, context, output: BasicVector):
+        F = self._law_cache.Eval(context)[1]
+        state = self._state_port.Eval(context)
+        R_rows = rotation_rows_from_euler_zxy(float(state[6]), float(state[7]), float(state[8]))
+        psi_d = float(self._desired_port.Eval(context)[15])
+        output.SetAtIndex(0, attitude_error_to_thrust_direction(R_rows, F[0], F[1], F[2], psi_d))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(self._law_cache.Eval(context)[2])

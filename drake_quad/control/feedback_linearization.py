@@ -1,0 +1,376 @@
+"""Exact input-output feedback linearization of the quadrotor by dynamic extension of the thrust.
+
+Source: L. Mistler, A. Benallegue, N. K. M'Sirdi, "Exact linearization and noninteracting
+control of a 4 rotors helicopter via dynamic feedback", Proc. 10th IEEE Int. Workshop on Robot
+and Human Interactive Communication (ROMAN 2001), pp. 586-593. The outputs x, y, z and the yaw
+psi have relative degrees (2, 2, 2, 2) with inputs (u1, M_B), and the decoupling matrix is
+singular: only u1 appears in the three accelerations (rank 1), M_B only in the yaw. Delaying u1 by two integrators
+(dynamic extension: u1 and u1_dot become controller states, u1_ddot the new input) raises the
+relative degrees to (4, 4, 4, 2); the total, 14, equals the order of the extended system
+(12 + 2), so the linearization is exact and has no zero dynamics.
+
+Model (the plant's, drake_quad.simulation.plant; Mellinger and Kumar 2011, eqs. 2-4):
+    m a = -m g z_W + u1 z_B,   z_B = R e3,   Rdot = R hat(w),   I wdot = M - w x I w.
+Lie derivatives of the position along it, written with R and the body rates w = (p, q, r)
+instead of the Euler angles (same result, fewer terms):
+    a     = -g e3 + (u1/m) R e3                                          (1)
+    jerk  = (1/m) R (u1 (w x e3) + u1_dot e3) = (1/m) R [u1 q, -u1 p, u1_dot]      (2)
+    snap  = (1/m) R (u1_ddot e3 + 2 u1_dot (w x e3) + u1 w x (w x e3) + u1 (wdot x e3))
+so, in body axes (s_B = R^T snap):
+    m s_B,x =  u1 wdot_y + 2 u1_dot q + u1 p r
+    m s_B,y = -u1 wdot_x - 2 u1_dot p + u1 q r                          (3)
+    m s_B,z =  u1_ddot  - u1 (p^2 + q^2)
+The yaw is the third Z-X-Y Euler angle; with w = W(phi, theta) etadot (seed, Implementation
+section), eta = (phi, theta, psi):
+    psi_ddot = (-s(theta) (wdot_x - h_x) + c(theta) (wdot_z - h_z)) / c(phi),  h = Wdot etadot  (4)
+Equations (3)-(4) are affine in v_in = (u1_ddot, wdot_x, wdot_y, wdot_z); the decoupling matrix
+has |determinant| = u1^2 c(theta) / (m^3 c(phi)), so it is invertible unless u1 = 0 or
+c(theta) = 0.
+Solving (3)-(4) for v_in and setting M = I wdot + w x I w (the gyroscopic term of the model)
+makes the outputs obey p'''' = v and psi'' = v_psi exactly. The linear tracking laws are
+    v     = snap_d - k3 e_j - k2 e_a - k1 e_v - k0 e_p                   (5)
+    v_psi = psi_d_ddot - k_psi_d e_psidot - k_psi e_psi                 (6)
+with e_* = (vehicle quantity) - (reference), the vehicle's velocity from the state and its
+acceleration and jerk from (1)-(2) using the thrust states (no finite differences). The errors
+then obey e'''' + k3 e''' + k2 e'' + k1 e' + k0 e = 0 per axis and e_psi'' + k_psi_d e_psi' +
+k_psi e_psi = 0; the k's are the coefficients of prod_i (s - lambda_i) for the chosen poles
+lambda_i (FeedbackLinearizationGains), so the error is a sum of exp(lambda_i t) terms.
+
+Optional integral action (FeedbackLinearizationGains.position_integral_pole_per_s). The law
+uses the model's acceleration and jerk, so a wrong mass leaves a steady offset: at hover the
+model sees e_a = (m_plant/m_model - 1) g and (5) balances it with e_p = -k2 e_a / k0, 1.7 m for
+a 20% mass error with the default poles. With a fifth pole the law adds the integral
+chi = int e_p dt (three more continuous states, starting at 0):
+    v = snap_d - k4 e_j - k3 e_a - k2 e_v - k1 e_p - k0 chi                          (5')
+with the k's of the fifth-order polynomial of the five poles; the error then obeys
+e''''' + k4 e'''' + ... + k0 e = 0 (in chi' = e) and the offset goes to zero.
+
+Singularities. u1 -> 0 (free fall) makes the decoupling matrix singular: when the thrust state
+falls below FeedbackLinearizationGains.min_collective_thrust_N the divisions by u1 in (3) use
+that floor instead (the linearization is then no longer exact, the loop stays finite). At
+c(theta) = 0 the Z-X-Y yaw cannot be controlled through (4) and at c(phi) = 0 the Euler rates
+are undefined: below |cos| < 1e-6 the controller raises EulerSingularityError.
+
+Rotor thrust demand. Holding the Z-X-Y yaw while rolling a pitched body needs a body yaw
+acceleration, wdot_z = tan(theta) wdot_x + ... from (4), and the yaw moment authority is small
+(M_z = c_tf (f1 - f2 + f3 - f4), c_tf = 0.8 mm). From the seed's initial perturbation (10
+degrees on each Euler angle) the default poles ask for rotor thrusts of -7.8 ... 15 N at
+t = 0 (hover 3.6 N); the plant clips them only when its limits are set, and then the
+linearization is no longer exact.
+
+Controller state (continuous, DeclareContinuousState, 2 entries): [u1 (N), u1_dot (N/s)], with
+d/dt u1 = u1_dot and d/dt u1_dot = u1_ddot from (3); with integral action 5 entries, followed by
+chi = [chi_x, chi_y, chi_z] (m s). It starts at hover, [m g, 0] with the
+controller's mass; set_thrust_state() changes it in a context. The rotor thrusts are computed
+from this state and the two inputs (direct feedthrough from `state` and `desired`; no algebraic
+loop because the plant's output depends on its state only).
+
+Attitude error output. The law has no explicit desired attitude; Psi = 1/2 tr(I - R_des^T R)
+uses the reference's flat attitude: z_B,des = (a_d + g e3)/|a_d + g e3|, x_C = (c psi_d,
+s psi_d, 0), y_B,des = z_B,des x x_C / |.|, x_B,des = y_B,des x z_B,des (the seed's
+construction, which equals the Z-X-Y rotation with yaw psi_d). It is the attitude the vehicle
+has when it tracks the reference exactly, so Psi -> 0 as the position error converges.
+
+Frames: W world (z up), B body; p_WB, v_WB in W; w_WB_B in B; R_WB from Z-X-Y Euler angles
+(drake_quad.rotations). The hot path uses plain float arithmetic (no numpy on 3-vectors).
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.errors import EulerSingularityError
+from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
+from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+
+# |cos(phi)| or |cos(theta)| below which the yaw channel (4) counts as singular.
+_EULER_SINGULARITY_COS = 1e-6
+
+
+@dataclass
+class FeedbackLinearizationGains:
+    """Pole placement of the linearized error dynamics (module docstring, eqs. 5-6)."""
+
+    # Closed-loop poles (1/s, real, negative) of e'''' + k3 e''' + k2 e'' + k1 e' + k0 e = 0,
+    # the same four for each of x, y, z. Defaults: k3 = 11, k2 = 44.75, k1 = 79.75, k0 = 52.5.
+    position_poles_per_s: list[float] = field(default_factory=lambda: [-2.0, -2.5, -3.0, -3.5])
+    # Closed-loop poles (1/s, real, negative) of e_psi'' + k_psi_d e_psi' + k_psi e_psi = 0. Kept
+    # slow: the yaw moment authority is small (c_tf = 0.8 mm), and a 10 degree yaw error with
+    # these poles asks for ~2.4 N of rotor thrust difference.
+    yaw_poles_per_s: list[float] = field(default_factory=lambda: [-1.0, -2.0])
+    # Fifth pole (1/s, real, negative) that adds integral action on the position error (eq. 5'
+    # of the module docstring), or None for the plain law (5). -1.5 is a good choice.
+    position_integral_pole_per_s: float | None = None
+    # Floor on the thrust state used in the divisions by u1 (N); see "Singularities".
+    min_collective_thrust_N: float = 1.0
+
+    def validate(self) -> "FeedbackLinearizationGains":
+        """Raises ValueError naming the offending field, index and value; returns self when valid."""
+        _check_gains(self)
+        return self
+
+
+def characteristic_coefficients(poles, *, name: str) -> tuple:
+    """Returns (k_{n-1}, ..., k_0) with s^n + k_{n-1} s^{n-1} + ... + k_0 = prod_i (s - poles[i]).
+
+    Raises ValueError naming `name`, the index and the value of a pole that is not a finite
+    negative real number.
+    """
+    values = []
+    for index, pole in enumerate(poles):
+        if isinstance(pole, bool) or not isinstance(pole, (int, float)):
+            raise ValueError(f"{name}[{index}] must be a real number (1/s), got {pole!r}")
+        if not (math.isfinite(pole) and pole < 0.0):
+            raise ValueError(f"{name}[{index}] must be finite and < 0 (a stable pole, 1/s), got {pole!r}")
+        values.append(float(pole))
+    coefficients = [1.0]
+    for pole in values:
+        # Multiply the polynomial by (s - pole); coefficients in descending powers.
+        coefficients = [a - pole * b for a, b in zip(coefficients + [0.0], [0.0] + coefficients)]
+    return tuple(coefficients[1:])
+
+
+def _check_gains(gains: FeedbackLinearizationGains) -> tuple:
+    if len(gains.position_poles_per_s) != 4:
+        raise ValueError(
+            "FeedbackLinearizationGains.position_poles_per_s must hold 4 poles (relative degree 4), "
+            f"got {len(gains.position_poles_per_s)}: {gains.position_poles_per_s!r}"
+        )
+    if len(gains.yaw_poles_per_s) != 2:
+        raise ValueError(
+            "FeedbackLinearizationGains.yaw_poles_per_s must hold 2 poles (relative degree 2), "
+            f"got {len(gains.yaw_poles_per_s)}: {gains.yaw_poles_per_s!r}"
+        )
+    k_position = characteristic_coefficients(
+        gains.position_poles_per_s, name="FeedbackLinearizationGains.position_poles_per_s")
+    if gains.position_integral_pole_per_s is not None:
+        characteristic_coefficients([gains.position_integral_pole_per_s],
+                                    name="FeedbackLinearizationGains.position_integral_pole_per_s")
+        k_position = characteristic_coefficients(
+            list(gains.position_poles_per_s) + [gains.position_integral_pole_per_s],
+            name="FeedbackLinearizationGains.position_poles_per_s")
+    else:
+        k_position = k_position + (0.0,)
+    k_yaw = characteristic_coefficients(gains.yaw_poles_per_s, name="FeedbackLinearizationGains.yaw_poles_per_s")
+    floor = gains.min_collective_thrust_N
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not (math.isfinite(floor) and floor > 0.0):
+        raise ValueError(
+            f"FeedbackLinearizationGains.min_collective_thrust_N must be finite and > 0 (N), got {floor!r}")
+    return k_position, k_yaw
+
+
+def _law_constants(vehicle: VehicleParams, gains: FeedbackLinearizationGains) -> tuple:
+    vehicle.validate()
+    # Without integral action k_i = 0 and (5') is (5): (k3, k2, k1, k0, 0).
+    (k3, k2, k1, k0, k_i), (k_psi_d, k_psi) = _check_gains(gains)
+    I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
+    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), I_xx, I_yy, I_zz,
+            k_i, k0, k1, k2, k3, k_psi, k_psi_d, float(gains.min_collective_thrust_N))
+
+
+def flat_attitude_error(state, desired, g: float) -> float:
+    """Psi with R_des the reference's flat attitude: z_B,des along a_d + g e3, yaw psi_d.
+
+    state: 12 floats, desired: 18 floats (flight_log layouts); g in m/s^2.
+    """
+    R_rows = rotation_rows_from_euler_zxy(state[6], state[7], state[8])
+    return attitude_error_to_thrust_direction(R_rows, desired[6], desired[7], desired[8] + g, desired[15])
+
+
+def _feedback_linearization_terms(state, desired, controller_state, m, g, I_xx, I_yy, I_zz,
+                                  k_i, k0, k1, k2, k3, k_psi, k_psi_d, u1_floor):
+    """The control law on floats (module docstring, eqs. 1-6 and 5').
+
+    controller_state: [u1, u1_dot] or [u1, u1_dot, chi_x, chi_y, chi_z]; with two entries k_i
+    must be 0. The k's are named as in (5); with integral action they are (5')'s k4..k1 and k_i
+    its k0. Returns (u1 (N), M_B (N m, 3-tuple), u1_ddot (N/s^2)).
+    """
+    px, py, pz, vx, vy, vz, phi, theta, psi, w_x, w_y, w_z = state
+    (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
+     psi_d, psi_d_dot, psi_d_ddot) = desired
+    u1, u1_dot = controller_state[0], controller_state[1]
+    if k_i:
+        chi_x, chi_y, chi_z = controller_state[2], controller_state[3], controller_state[4]
+    else:
+        chi_x = chi_y = chi_z = 0.0
+
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    if abs(cphi) < _EULER_SINGULARITY_COS or abs(cth) < _EULER_SINGULARITY_COS:
+        raise EulerSingularityError(
+            f"feedback_linearization: the yaw channel is singular at phi = {phi!r}, theta = {theta!r} rad "
+            f"(|cos| < {_EULER_SINGULARITY_COS:g}); state = {list(state)!r}"
+        )
+    r0, r1, r2 = rotation_rows_from_euler_zxy(phi, theta, psi)
+
+    # (1) acceleration and (2) jerk of the model from state and thrust states.
+    inv_m = 1.0 / m
+    u1_m = u1 * inv_m
+    ax, ay, az = u1_m * r0[2], u1_m * r1[2], u1_m * r2[2] - g
+    # jerk = (1/m) R [u1 q, -u1 p, u1_dot]
+    cb0, cb1, cb2 = u1 * w_y, -u1 * w_x, u1_dot
+    jx = (r0[0] * cb0 + r0[1] * cb1 + r0[2] * cb2) * inv_m
+    jy = (r1[0] * cb0 + r1[1] * cb1 + r1[2] * cb2) * inv_m
+    jz = (r2[0] * cb0 + r2[1] * cb1 + r2[2] * cb2) * inv_m
+
+    # (5) or (5') linear tracking law: the commanded snap in W.
+    vx_cmd = sdx - k3 * (jx - jdx) - k2 * (ax - adx) - k1 * (vx - vdx) - k0 * (px - pdx) - k_i * chi_x
+    vy_cmd = sdy - k3 * (jy - jdy) - k2 * (ay - ady) - k1 * (vy - vdy) - k0 * (py - pdy) - k_i * chi_y
+    vz_cmd = sdz - k3 * (jz - jdz) - k2 * (az - adz) - k1 * (vz - vdz) - k0 * (pz - pdz) - k_i * chi_z
+    # s_B = R^T v.
+    sBx = r0[0] * vx_cmd + r1[0] * vy_cmd + r2[0] * vz_cmd
+    sBy = r0[1] * vx_cmd + r1[1] * vy_cmd + r2[1] * vz_cmd
+    sBz = r0[2] * vx_cmd + r1[2] * vy_cmd + r2[2] * vz_cmd
+
+    # (3) solved for u1_ddot, wdot_x, wdot_y; the u1 floor guards the singular u1 = 0.
+    u1_div = u1 if u1 > u1_floor else u1_floor
+    u1_ddot = m * sBz + u1 * (w_x * w_x + w_y * w_y)
+    wdot_x = -(m * sBy + 2.0 * u1_dot * w_x - u1 * w_y * w_z) / u1_div
+    wdot_y = (m * sBx - 2.0 * u1_dot * w_y - u1 * w_x * w_z) / u1_div
+
+    # (4) yaw: Euler rates etadot = W^-1 w (plant.py), h = Wdot etadot.
+    phi_dot = cth * w_x + sth * w_z
+    psi_dot = (cth * w_z - sth * w_x) / cphi
+    theta_dot = w_y - sphi * psi_dot
+    h_x = -sth * theta_dot * phi_dot + (sphi * sth * phi_dot - cphi * cth * theta_dot) * psi_dot
+    h_z = cth * theta_dot * phi_dot - (sphi * cth * phi_dot + cphi * sth * theta_dot) * psi_dot
+    # (6) yaw tracking law, then (4) solved for wdot_z.
+    psi_ddot_cmd = psi_d_ddot - k_psi_d * (psi_dot - psi_d_dot) - k_psi * wrap_angle(psi - psi_d)
+    wdot_z = h_z + (cphi * psi_ddot_cmd + sth * (wdot_x - h_x)) / cth
+
+    # M = I wdot + w x I w (Euler's equation of the model, I diagonal).
+    M_x = I_xx * wdot_x + (I_zz - I_yy) * w_y * w_z
+    M_y = I_yy * wdot_y + (I_xx - I_zz) * w_z * w_x
+    M_z = I_zz * wdot_z + (I_yy - I_xx) * w_x * w_y
+    return u1, (M_x, M_y, M_z), u1_ddot
+
+
+class FeedbackLinearizationController(LeafSystem):
+    """Exact feedback linearization by dynamic extension (Mistler, Benallegue, M'Sirdi 2001).
+
+    See the module docstring for the law, its singularities and the attitude-error definition.
+
+    .. pydrake_system::
+
+        name: FeedbackLinearizationController
+        input_ports:
+        - state
+        - desired
+        output_ports:
+        - rotor_thrusts
+        - attitude_error
+
+    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
+    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
+    rotor_thrusts (4, N): inverse mixer of [u1 (thrust state), M_B]; unsaturated.
+    attitude_error (1): Psi = 1/2 tr(I - R_des^T R), R_des the reference's flat attitude.
+    Continuous state (2): [u1 (N), u1_dot (N/s)], default [m g, 0]; with integral action (5)
+    followed by chi = [chi_x, chi_y, chi_z] (m s), default 0.
+    """
+
+    def __init__(self, *, vehicle: VehicleParams, gains: FeedbackLinearizationGains | None = None):
+        super().__init__()
+        gains = FeedbackLinearizationGains() if gains is None else gains
+        self._constants = _law_constants(vehicle, gains)
+        self._vehicle = vehicle
+        self._gains = gains
+        self._g = float(vehicle.gravity_m_s2)
+        inverse_mixer = np.asarray(inverse_mixer_matrix(vehicle), dtype=float)
+        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
+
+        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
+        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
+        hover_thrust_N = float(vehicle.mass_kg) * float(vehicle.gravity_m_s2)
+        self._has_integral = gains.position_integral_pole_per_s is not None
+        initial_state = [hover_thrust_N, 0.0] + ([0.0, 0.0, 0.0] if self._has_integral else [])
+        self.DeclareContinuousState(BasicVector(initial_state))
+        # One evaluation of the law feeds the rotor thrusts and the state derivatives:
+        # (rotor thrusts (4 floats), derivative of the controller state (2 or 5 floats)).
+        self._law_cache = self.DeclareCacheEntry(
+            description="feedback linearization law",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(((0.0, 0.0, 0.0, 0.0), (0.0,) * len(initial_state))),
+                calc=self._CalcLaw,
+            ),
+            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(), self.xc_ticket()},
+        )
+        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
+            "rotor_thrusts", 4, self.CalcRotorThrusts, prerequisites_of_calc={self._law_cache.ticket()}
+        )
+        self._attitude_error_port = self.DeclareVectorOutputPort(
+            "attitude_error", 1, self.CalcAttitudeError,
+            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket()},
+        )
+
+    @property
+    def vehicle(self) -> VehicleParams:
+        return self._vehicle
+
+    @property
+    def gains(self) -> FeedbackLinearizationGains:
+        return self._gains
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_desired_input_port(self):
+        return self._desired_port
+
+    def get_rotor_thrusts_output_port(self):
+        return self._rotor_thrusts_port
+
+    def get_attitude_error_output_port(self):
+        return self._attitude_error_port
+
+    def set_thrust_state(self, context, *, thrust_N: float, thrust_rate_N_per_s: float = 0.0) -> None:
+        """Sets the thrust states u1 (N) and u1_dot (N/s) in this system's context.
+
+        The integral states (when present) are left as they are.
+        """
+        values = (thrust_N, thrust_rate_N_per_s)
+        for name, value in zip(("thrust_N", "thrust_rate_N_per_s"), values):
+            if not math.isfinite(value):
+                raise ValueError(
+                    f"FeedbackLinearizationController.set_thrust_state: {name} must be finite, got {value!r}")
+        vector = context.get_mutable_continuous_state_vector()
+        vector.SetAtIndex(0, float(thrust_N))
+        vector.SetAtIndex(1, float(thrust_rate_N_per_s))
+
+    def get_thrust_state(self, context) -> np.ndarray:
+        """Returns [u1 (N), u1_dot (N/s)] from this system's context."""
+        return context.get_continuous_state_vector().CopyToVector()[0:2]
+
+    def _CalcLaw(self, context, abstract_value):
+        state = self._state_port.Eval(context).tolist()
+        desired = self._desired_port.Eval(context).tolist()
+        controller_state = context.get_continuous_state_vector().CopyToVector().tolist()
+        u1, M, u1_ddot = _feedback_linearization_terms(state, desired, controller_state, *self._constants)
+        r0, r1, r2, r3 = self._inverse_mixer_rows
+        thrusts = (
+            r0[0] * u1 + r0[1] * M[0] + r0[2] * M[1] + r0[3] * M[2],
+            r1[0] * u1 + r1[1] * M[0] + r1[2] * M[1] + r1[3] * M[2],
+            r2[0] * u1 + r2[1] * M[0] + r2[2] * M[1] + r2[3] * M[2],
+            r3[0] * u1 + r3[1] * M[0] + r3[2] * M[1] + r3[3] * M[2],
+        )
+        if self._has_integral:
+            # chi_dot = e_p = p - p_d.
+            derivative = (controller_state[1], u1_ddot,
+                          state[0] - desired[0], state[1] - desired[1], state[2] - desired[2])
+        else:
+            derivative = (controller_state[1], u1_ddot)
+        abstract_value.set_value((thrusts, derivative))
+
+    def CalcRotorThrusts(self, context, output: BasicVector):
+        output.SetFromVector(self._law_cache.Eval(context)[0])
+
+    def CalcAttitudeError(self, context, output: BasicVector):
+        state = self._state_port.Eval(context).tolist()
+        desired = self._desired_port.Eval(context).tolist()
+        output.SetAtIndex(0, flat_attitude_error(state, desired, self._g))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(self._law_cache.Eval(context)[1])

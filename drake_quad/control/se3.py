@@ -1,0 +1,439 @@
+"""Geometric SE(3) tracking controller of Lee, Leok and McClamroch (2010), as a LeafSystem.
+
+The control law is the one written in the seed study's Dynamics section (its reference [3],
+Lee, Leok, McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3)", CDC 2010,
+Sec. III), with z_W up:
+
+  e_p = p - p_d,  e_v = v - v_d                                 tracking errors
+  F_des = -k_p e_p - k_v e_v + m g z_W + m a_d - f_ext_hat_W    desired force
+  z_B,des = F_des / |F_des|,  u1 = F_des . z_B                  thrust direction and magnitude
+  x_C = [cos psi_d, sin psi_d, 0]
+  y_B,des = z_B,des x x_C / |z_B,des x x_C|,  x_B,des = y_B,des x z_B,des
+  R_des = [x_B,des, y_B,des, z_B,des]
+  Psi = 1/2 tr(I - R_des^T R)                                   attitude error function
+  e_R = 1/2 (R_des^T R - R^T R_des)^vee,  e_w = w - R^T R_des w_des
+  M = -k_R e_R - k_w e_w + w x I w - I (hat(w) R^T R_des w_des - R^T R_des wdot_des)
+  w_des = (R_des^T Rdot_des)^vee,  wdot_des = (Rdot_des^T Rdot_des + R_des^T Rddot_des)^vee
+
+(The seed's "R_des = [x_c,des, ...]" means x_B,des, and its "wdot^b R^T R_des w_des" is
+hat(w) R^T R_des w_des as in Lee 2010.) Rotor thrusts follow from [u1, M] through the
+inverse of the plant's mixer (drake_quad.simulation.plant.inverse_mixer_matrix).
+
+f_ext_hat_W (N, world frame) is the optional input `external_force_estimate` (for example
+drake_quad.control.force_estimator.ForceEstimator); unconnected, it is zero and the law is the seed's.
+Subtracting it from F_des cancels a slowly varying push, which the position loop alone only
+resists with k_p (a 6 N push holds the vehicle 6/11.9 = 0.5 m off its path).
+
+w_des and wdot_des come from the time derivatives of the *full* R_des, the feedback terms of
+F_des included. F_des is differentiated analytically along the nominal closed loop (the
+external force equal to its estimate and constant, no rotor saturation):
+  a = -g z_W + (u1 z_B + f_ext_hat_W)/m                   nominal acceleration, from state
+  Fdot_des = -k_p e_v - k_v (a - a_d) + m j_d
+  u1dot = Fdot_des . z_B + F_des . zdot_B,   zdot_B = R hat(w) e3
+  j = (u1dot z_B + u1 zdot_B) / m                         nominal jerk
+  Fddot_des = -k_p (a - a_d) - k_v (j - j_d) + m s_d
+and the normalizations and cross products above are differentiated in closed form. With w_des
+taken from the feed-forward trajectory alone the seed's gains diverge in hover (the attitude
+loop's slow pole, about -k_R/k_w = -1.7 /s, lies below the position loop's natural frequency
+sqrt(k_p/m) = 2.8 rad/s); with the full derivatives the loop converges (tests/test_se3_controller.py).
+
+Frames: W world (z up), B body; p_WB, v_WB in W; w_WB_B (body rates p, q, r) in B; R_WB from
+Z-X-Y Euler angles (drake_quad.rotations). The calc runs thousands of times per simulated
+second, so the hot path uses plain float arithmetic on scalars instead of small numpy arrays.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.errors import ControllerSingularityError
+from drake_quad.rotations import rotation_rows_from_euler_zxy
+from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+
+# Below this |F_des| (N) or |z_B,des x x_C| the desired attitude is undefined.
+_MIN_FORCE_NORM_N = 1e-9
+_MIN_HEADING_CROSS_NORM = 1e-9
+
+
+class Se3ControllerSingularityError(ControllerSingularityError):
+    """The desired attitude is undefined: F_des = 0, or z_B,des is parallel to x_C."""
+
+
+@dataclass
+class Se3Gains:
+    """Gains of the SE(3) controller; defaults are the seed study's (Result section)."""
+
+    # Position gain k_p (N/m).
+    k_p: float = 11.9
+    # Velocity gain k_v (N s/m).
+    k_v: float = 4.443
+    # Attitude gain k_R (N m per unit of e_R, which is dimensionless).
+    k_R: float = 10.0
+    # Angular-rate gain k_w (N m s/rad).
+    k_w: float = 6.0
+
+    def validate(self) -> "Se3Gains":
+        """Raises ValueError naming the offending field and value; returns self when valid."""
+        _check_gains(self)
+        return self
+
+
+def _check_gains(gains: Se3Gains) -> None:
+    for name in ("k_p", "k_v", "k_R", "k_w"):
+        value = getattr(gains, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"Se3Gains.{name} must be a finite positive number, got {value!r}")
+
+
+# ---- the law on plain floats ------------------------------------------------------------
+# numpy costs ~10 us per call on 3-vectors, and even small tuple functions (dot3, cross3) cost
+# 40% of the law's time (measured: 27 us -> 16 us per call without them), so vectors are
+# unpacked into scalars (suffixes x, y, z); the two operations needed with their derivatives
+# are functions on scalars.
+
+
+def _normalize_with_derivatives(ux, uy, uz, udx, udy, udz, uddx, uddy, uddz):
+    """Returns |u|, then n = u/|u| and its first two time derivatives (9 floats), given u's.
+
+    From n |u| = u: n_dot = (u_dot - n s_dot)/|u| and n_ddot = (u_ddot - 2 n_dot s_dot - n s_ddot)/|u|
+    with s = |u|, s_dot = n . u_dot, s_ddot = n_dot . u_dot + n . u_ddot.
+    """
+    norm = math.sqrt(ux * ux + uy * uy + uz * uz)
+    inv = 1.0 / norm
+    nx, ny, nz = ux * inv, uy * inv, uz * inv
+    s_dot = nx * udx + ny * udy + nz * udz
+    ndx, ndy, ndz = (udx - nx * s_dot) * inv, (udy - ny * s_dot) * inv, (udz - nz * s_dot) * inv
+    s_ddot = ndx * udx + ndy * udy + ndz * udz + nx * uddx + ny * uddy + nz * uddz
+    two_s_dot = 2.0 * s_dot
+    return (
+        norm,
+        nx, ny, nz,
+        ndx, ndy, ndz,
+        (uddx - two_s_dot * ndx - s_ddot * nx) * inv,
+        (uddy - two_s_dot * ndy - s_ddot * ny) * inv,
+        (uddz - two_s_dot * ndz - s_ddot * nz) * inv,
+    )
+
+
+def _cross_with_derivatives(ax, ay, az, adx, ady, adz, addx, addy, addz,
+                            bx, by, bz, bdx, bdy, bdz, bddx, bddy, bddz):
+    """Returns c = a x b, c_dot = a_dot x b + a x b_dot, c_ddot = a_ddot x b + 2 a_dot x b_dot + a x b_ddot."""
+    return (
+        ay * bz - az * by,
+        az * bx - ax * bz,
+        ax * by - ay * bx,
+        ady * bz - adz * by + ay * bdz - az * bdy,
+        adz * bx - adx * bz + az * bdx - ax * bdz,
+        adx * by - ady * bx + ax * bdy - ay * bdx,
+        addy * bz - addz * by + 2.0 * (ady * bdz - adz * bdy) + ay * bddz - az * bddy,
+        addz * bx - addx * bz + 2.0 * (adz * bdx - adx * bdz) + az * bddx - ax * bddz,
+        addx * by - addy * bx + 2.0 * (adx * bdy - ady * bdx) + ax * bddy - ay * bddx,
+    )
+
+
+def _se3_terms(state, desired, m, g, k_p, k_v, k_R, k_w, I_xx, I_yy, I_zz,
+               fhx=0.0, fhy=0.0, fhz=0.0, fdx=0.0, fdy=0.0, fdz=0.0, fddx=0.0, fddy=0.0, fddz=0.0):
+    """The whole control law on floats. state: 12 floats; desired: 18 floats (flight_log layout);
+    fh*: the external-force estimate f_ext_hat_W (N), fd*, fdd*: its first and second time
+    derivatives (N/s, N/s^2); all 0 without an estimator.
+
+    Returns (u1 (N), M_x, M_y, M_z (N m, body frame), Psi, e_R_B (3-tuple), R_des columns
+    (x_B,des, y_B,des, z_B,des in W), their first and second time derivatives (same layout),
+    w_des and wdot_des (rad/s, rad/s^2, desired body frame)).
+    """
+    px, py, pz, vx, vy, vz, phi, theta, psi, wx, wy, wz = state
+    (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
+     psi_d, psi_d_dot, psi_d_ddot) = desired
+
+    # R_WB; its columns are b1 = x_B, b2 = y_B, b3 = z_B expressed in W.
+    (b1x, b2x, b3x), (b1y, b2y, b3y), (b1z, b2z, b3z) = rotation_rows_from_euler_zxy(phi, theta, psi)
+
+    # e_p, e_v and F_des = -k_p e_p - k_v e_v + m g z_W + m a_d - f_ext_hat_W; u1 = F_des . z_B.
+    epx, epy, epz = px - pdx, py - pdy, pz - pdz
+    evx, evy, evz = vx - vdx, vy - vdy, vz - vdz
+    Fx = -k_p * epx - k_v * evx + m * adx - fhx
+    Fy = -k_p * epy - k_v * evy + m * ady - fhy
+    Fz = -k_p * epz - k_v * evz + m * (g + adz) - fhz
+    u1 = Fx * b3x + Fy * b3y + Fz * b3z
+
+    # Fdot_des = -k_p e_v - k_v e_a + m j_d - fdot_ext_hat_W with the nominal acceleration
+    # a = -g z_W + (u1 z_B + f_ext_hat_W)/m (the nominal external force is its estimate).
+    eax = (u1 * b3x + fhx) / m - adx
+    eay = (u1 * b3y + fhy) / m - ady
+    eaz = (u1 * b3z + fhz) / m - g - adz
+    Fdx = -k_p * evx - k_v * eax + m * jdx - fdx
+    Fdy = -k_p * evy - k_v * eay + m * jdy - fdy
+    Fdz = -k_p * evz - k_v * eaz + m * jdz - fdz
+    # Nominal jerk (u1dot z_B + u1 zdot_B + fdot_ext_hat_W)/m with zdot_B = R hat(w) e3 =
+    # w_y x_B - w_x y_B and u1dot = Fdot_des . z_B + F_des . zdot_B; then
+    # Fddot_des = -k_p e_a - k_v e_j + m s_d - fddot_ext_hat_W.
+    b3dx, b3dy, b3dz = wy * b1x - wx * b2x, wy * b1y - wx * b2y, wy * b1z - wx * b2z
+    u1_dot = Fdx * b3x + Fdy * b3y + Fdz * b3z + Fx * b3dx + Fy * b3dy + Fz * b3dz
+    ejx = (u1_dot * b3x + u1 * b3dx + fdx) / m - jdx
+    ejy = (u1_dot * b3y + u1 * b3dy + fdy) / m - jdy
+    ejz = (u1_dot * b3z + u1 * b3dz + fdz) / m - jdz
+    Fddx = -k_p * eax - k_v * ejx + m * sdx - fddx
+    Fddy = -k_p * eay - k_v * ejy + m * sdy - fddy
+    Fddz = -k_p * eaz - k_v * ejz + m * sdz - fddz
+
+    # z_B,des = F_des / |F_des| and its derivatives.
+    F_norm = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)
+    if not F_norm > _MIN_FORCE_NORM_N:
+        raise Se3ControllerSingularityError(
+            f"se3_controller: |F_des| = {F_norm!r} N, the desired thrust direction is undefined "
+            f"(state={list(state)}, desired={list(desired)})"
+        )
+    _, zx, zy, zz, zdx, zdy, zdz, zddx, zddy, zddz = _normalize_with_derivatives(
+        Fx, Fy, Fz, Fdx, Fdy, Fdz, Fddx, Fddy, Fddz)
+
+    # x_C = [cos psi_d, sin psi_d, 0] and its derivatives.
+    cx, cy = math.cos(psi_d), math.sin(psi_d)
+    psi_d_dot2 = psi_d_dot * psi_d_dot
+    # y_B,des = (z_B,des x x_C) / |z_B,des x x_C|; x_B,des = y_B,des x z_B,des.
+    n = _cross_with_derivatives(
+        zx, zy, zz, zdx, zdy, zdz, zddx, zddy, zddz,
+        cx, cy, 0.0, -cy * psi_d_dot, cx * psi_d_dot, 0.0,
+        -cy * psi_d_ddot - cx * psi_d_dot2, cx * psi_d_ddot - cy * psi_d_dot2, 0.0)
+    n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if not n_norm > _MIN_HEADING_CROSS_NORM:
+        raise Se3ControllerSingularityError(
+            f"se3_controller: z_B,des = {(zx, zy, zz)} is parallel to x_C = {(cx, cy, 0.0)} "
+            f"(psi_d = {psi_d!r} rad); the desired heading is undefined"
+        )
+    _, yx, yy, yz, ydx, ydy, ydz, yddx, yddy, yddz = _normalize_with_derivatives(*n)
+    xx, xy, xz, xdx, xdy, xdz, xddx, xddy, xddz = _cross_with_derivatives(
+        yx, yy, yz, ydx, ydy, ydz, yddx, yddy, yddz, zx, zy, zz, zdx, zdy, zdz, zddx, zddy, zddz)
+
+    # hat(w_des) = R_des^T Rdot_des, whose entry (i, j) is col_i . coldot_j: w_des = (z . ydot,
+    # x . zdot, y . xdot). Its derivative (Rdot^T Rdot + R^T Rddot)^vee, entry by entry:
+    # wdot_des = (zdot . ydot + z . yddot, xdot . zdot + x . zddot, ydot . xdot + y . xddot).
+    w1 = zx * ydx + zy * ydy + zz * ydz
+    w2 = xx * zdx + xy * zdy + xz * zdz
+    w3 = yx * xdx + yy * xdy + yz * xdz
+    wd1 = zdx * ydx + zdy * ydy + zdz * ydz + zx * yddx + zy * yddy + zz * yddz
+    wd2 = xdx * zdx + xdy * zdy + xdz * zdz + xx * zddx + xy * zddy + xz * zddz
+    wd3 = ydx * xdx + ydy * xdy + ydz * xdz + yx * xddx + yy * xddy + yz * xddz
+
+    # A = R_des^T R, A_ij = (column i of R_des) . (column j of R).
+    a11 = xx * b1x + xy * b1y + xz * b1z
+    a12 = xx * b2x + xy * b2y + xz * b2z
+    a13 = xx * b3x + xy * b3y + xz * b3z
+    a21 = yx * b1x + yy * b1y + yz * b1z
+    a22 = yx * b2x + yy * b2y + yz * b2z
+    a23 = yx * b3x + yy * b3y + yz * b3z
+    a31 = zx * b1x + zy * b1y + zz * b1z
+    a32 = zx * b2x + zy * b2y + zz * b2z
+    a33 = zx * b3x + zy * b3y + zz * b3z
+    # e_R = 1/2 (A - A^T)^vee; Psi = 1/2 tr(I - A).
+    eR1, eR2, eR3 = 0.5 * (a32 - a23), 0.5 * (a13 - a31), 0.5 * (a21 - a12)
+    psi_error = 0.5 * (3.0 - a11 - a22 - a33)
+    # R^T R_des = A^T maps w_des and wdot_des into B; e_w = w - R^T R_des w_des.
+    wb1 = a11 * w1 + a21 * w2 + a31 * w3
+    wb2 = a12 * w1 + a22 * w2 + a32 * w3
+    wb3 = a13 * w1 + a23 * w2 + a33 * w3
+    wdb1 = a11 * wd1 + a21 * wd2 + a31 * wd3
+    wdb2 = a12 * wd1 + a22 * wd2 + a32 * wd3
+    wdb3 = a13 * wd1 + a23 * wd2 + a33 * wd3
+
+    # M = -k_R e_R - k_w e_w + w x I w - I (w x (R^T R_des w_des) - R^T R_des wdot_des),
+    # with I diagonal: (w x I w) = ((I_zz - I_yy) w_y w_z, (I_xx - I_zz) w_z w_x, (I_yy - I_xx) w_x w_y).
+    Mx = (-k_R * eR1 - k_w * (wx - wb1) + (I_zz - I_yy) * wy * wz
+          - I_xx * (wy * wb3 - wz * wb2 - wdb1))
+    My = (-k_R * eR2 - k_w * (wy - wb2) + (I_xx - I_zz) * wz * wx
+          - I_yy * (wz * wb1 - wx * wb3 - wdb2))
+    Mz = (-k_R * eR3 - k_w * (wz - wb3) + (I_yy - I_xx) * wx * wy
+          - I_zz * (wx * wb2 - wy * wb1 - wdb3))
+    return (u1, Mx, My, Mz, psi_error, (eR1, eR2, eR3),
+            ((xx, xy, xz), (yx, yy, yz), (zx, zy, zz)),
+            ((xdx, xdy, xdz), (ydx, ydy, ydz), (zdx, zdy, zdz)),
+            ((xddx, xddy, xddz), (yddx, yddy, yddz), (zddx, zddy, zddz)),
+            (w1, w2, w3), (wd1, wd2, wd3))
+
+
+def _law_constants(vehicle: VehicleParams, gains: Se3Gains):
+    I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
+    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), float(gains.k_p), float(gains.k_v),
+            float(gains.k_R), float(gains.k_w), I_xx, I_yy, I_zz)
+
+
+def _as_floats(values, size: int, name: str):
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.shape != (size,):
+        raise ValueError(f"se3_controller: {name} must have {size} entries, got {values.shape[0]}")
+    return values.tolist()
+
+
+def _columns_to_matrix(columns) -> np.ndarray:
+    return np.array(columns, dtype=float).T
+
+
+def desired_attitude_and_derivatives(state, desired, *, vehicle: VehicleParams, gains: Se3Gains | None = None,
+                                     external_force_estimate_W_N=None, external_force_estimate_rates=None):
+    """Evaluates the control law's desired attitude, the same code as Se3Controller's calc.
+
+    Args:
+        state: plant state (12,), flight_log layout.
+        desired: reference (18,), flight_log layout.
+        vehicle: mass, inertia and gravity used by the law.
+        gains: controller gains (default: the seed's).
+        external_force_estimate_W_N: f_ext_hat_W (3,), N, world frame (default: zero, as with
+            the controller's estimate port unconnected).
+        external_force_estimate_rates: [fdot_ext_hat_W (N/s), fddot_ext_hat_W (N/s^2)] (6,)
+            (default: zero).
+
+    Returns:
+        dict with R_des, Rdot_des (1/s), Rddot_des (1/s^2) (3x3 arrays, columns x, y, z of the
+        desired body frame in W), w_des, wdot_des (rad/s, rad/s^2, in the desired frame), e_R,
+        Psi, u1 (N) and M_B (N m).
+    """
+    gains = Se3Gains() if gains is None else gains
+    s = _as_floats(state, STATE_SIZE, "state")
+    d = _as_floats(desired, DESIRED_SIZE, "desired")
+    f_hat = [] if external_force_estimate_W_N is None else _as_floats(
+        external_force_estimate_W_N, 3, "external_force_estimate_W_N")
+    if external_force_estimate_rates is not None:
+        f_hat = (f_hat or [0.0, 0.0, 0.0]) + _as_floats(
+            external_force_estimate_rates, 6, "external_force_estimate_rates")
+    u1, M_x, M_y, M_z, psi_error, e_R, R, R_dot, R_ddot, w_des, wdot_des = _se3_terms(
+        s, d, *_law_constants(vehicle, gains), *f_hat)
+    return {
+        "R_des": _columns_to_matrix(R),
+        "Rdot_des": _columns_to_matrix(R_dot),
+        "Rddot_des": _columns_to_matrix(R_ddot),
+        "w_des": np.array(w_des),
+        "wdot_des": np.array(wdot_des),
+        "e_R": np.array(e_R),
+        "Psi": psi_error,
+        "u1": u1,
+        "M_B": np.array([M_x, M_y, M_z]),
+    }
+
+
+class Se3Controller(LeafSystem):
+    """Geometric SE(3) tracking controller (Lee, Leok, McClamroch 2010), see the module docstring.
+
+    .. pydrake_system::
+
+        name: Se3Controller
+        input_ports:
+        - state
+        - desired
+        - external_force_estimate
+        output_ports:
+        - rotor_thrusts
+        - attitude_error
+
+    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
+    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
+    external_force_estimate (3, N, W): optional f_ext_hat_W; zero when neither connected nor fixed.
+    rotor_thrusts (4, N): inverse mixer of [u1, M_B]; unsaturated (the plant saturates).
+    attitude_error (1): Psi = 1/2 tr(I - R_des^T R), dimensionless, in [0, 2].
+    """
+
+    def __init__(self, *, vehicle: VehicleParams, gains: Se3Gains | None = None):
+        super().__init__()
+        gains = Se3Gains() if gains is None else gains
+        _check_gains(gains)
+        vehicle.validate()
+        # Private copies: later edits to the caller's objects do not change this controller.
+        self._vehicle = dataclasses.replace(vehicle, inertia_kg_m2=[float(v) for v in vehicle.inertia_kg_m2])
+        self._gains = dataclasses.replace(gains)
+        self._constants = _law_constants(self._vehicle, self._gains)
+        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
+        if inverse_mixer.shape != (4, 4):
+            raise ValueError(f"inverse_mixer_matrix(vehicle) must be 4x4, got {inverse_mixer.shape}")
+        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
+
+        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
+        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
+        self._force_estimate_port = self.DeclareVectorInputPort("external_force_estimate", 3)
+        self._force_estimate_rates_port = self.DeclareVectorInputPort("external_force_estimate_rates", 6)
+        # Each output runs the law itself. A shared cache entry would save one run per logged
+        # sample of attitude_error but costs ~10 us on every rotor_thrusts evaluation, which
+        # the integrator requests thousands of times per simulated second.
+        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
+            "rotor_thrusts", 4, self.CalcRotorThrusts,
+            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(),
+                                   self._force_estimate_port.ticket(),
+                                   self._force_estimate_rates_port.ticket()}
+        )
+        self._attitude_error_port = self.DeclareVectorOutputPort(
+            "attitude_error", 1, self.CalcAttitudeError,
+            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(),
+                                   self._force_estimate_port.ticket(),
+                                   self._force_estimate_rates_port.ticket()}
+        )
+
+    @property
+    def vehicle(self) -> VehicleParams:
+        """A copy of the vehicle model the law uses."""
+        return dataclasses.replace(self._vehicle, inertia_kg_m2=list(self._vehicle.inertia_kg_m2))
+
+    @property
+    def gains(self) -> Se3Gains:
+        """A copy of the gains."""
+        return dataclasses.replace(self._gains)
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_desired_input_port(self):
+        return self._desired_port
+
+    def get_external_force_estimate_input_port(self):
+        return self._force_estimate_port
+
+    def get_external_force_estimate_rates_input_port(self):
+        return self._force_estimate_rates_port
+
+    def get_rotor_thrusts_output_port(self):
+        return self._rotor_thrusts_port
+
+    def get_attitude_error_output_port(self):
+        return self._attitude_error_port
+
+    @staticmethod
+    def AddToBuilder(*, builder, vehicle: VehicleParams, gains: "Se3Gains | None" = None, plant=None,
+                     name: str = "controller") -> "Se3Controller":
+        """Adds a named Se3Controller to builder and returns it. With plant (a QuadrotorPlant in
+        the same builder) the loop is closed: plant.state -> state, rotor_thrusts -> plant;
+        desired is left to connect."""
+        controller = builder.AddSystem(Se3Controller(vehicle=vehicle, gains=gains))
+        controller.set_name(name)
+        if plant is not None:
+            builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+            builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
+        return controller
+
+    def _law(self, context):
+        """Runs the control law; returns (rotor thrusts (4 floats, N), Psi)."""
+        state = self._state_port.Eval(context).tolist()
+        desired = self._desired_port.Eval(context).tolist()
+        force_port = self._force_estimate_port
+        if force_port.HasValue(context):
+            estimate = force_port.Eval(context).tolist()
+            rates_port = self._force_estimate_rates_port
+            if rates_port.HasValue(context):
+                estimate += rates_port.Eval(context).tolist()
+            u1, M_x, M_y, M_z, psi_error = _se3_terms(
+                state, desired, *self._constants, *estimate)[:5]
+        else:
+            u1, M_x, M_y, M_z, psi_error = _se3_terms(state, desired, *self._constants)[:5]
+        r0, r1, r2, r3 = self._inverse_mixer_rows
+        thrusts = (
+            r0[0] * u1 + r0[1] * M_x + r0[2] * M_y + r0[3] * M_z,
+            r1[0] * u1 + r1[1] * M_x + r1[2] * M_y + r1[3] * M_z,
+            r2[0] * u1 + r2[1] * M_x + r2[2] * M_y + r2[3] * M_z,
+            r3[0] * u1 + r3[1] * M_x + r3[2] * M_y + r3[3] * M_z,
+        )
+        return thrusts, psi_error
+
+    def CalcRotorThrusts(self, context, output: BasicVector):
+        output.SetFromVector(self._law(context)[0])
+
+    def CalcAttitudeError(self, context, output: BasicVector):
+        output.SetAtIndex(0, self._law(context)[1])

@@ -1,0 +1,274 @@
+"""The flight's figures as PNG files: the seed's figures 7 and 8, a 3-D view of the world and
+the planned trajectory's speed and acceleration.
+
+  errors.png              (a) position error |e_p| (m) and attitude error Psi against time
+  rotor_thrusts.png       (b) the thrust of each rotor (N) against time
+  world_3d.png            boxes, grid path, pruned waypoints, planned and flown paths
+  trajectory_profile.png  planned speed |v| (m/s) and acceleration |a| (m/s^2) against time
+
+Force-pulse intervals are shaded on the time plots. `plot_data` returns the plotted arrays so
+that a test can compare them with an independent computation from the log.
+"""
+
+import pathlib
+
+import numpy as np
+
+from drake_quad.outputs.files import atomic_writer
+
+PULSE_SHADE_RGBA = (1.0, 0.6, 0.0, 0.22)
+ROTOR_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd")  # rotor 1 red, as in Meshcat
+ROTOR_LABELS = ("rotor 1 (+x_B)", "rotor 2 (+y_B)", "rotor 3 (-x_B)", "rotor 4 (-y_B)")
+PLANNED_COLOUR = "#2655ff"
+FLOWN_COLOUR = "#d4149f"
+GRID_PATH_COLOUR = "#555555"
+WAYPOINT_COLOUR = "#111111"
+PLANNED_SAMPLES_PER_S = 50.0
+DPI = 110
+BOX_FACE_ALPHA = 0.18
+# More segment boundaries than this would hide the curves; they are then not drawn.
+MAX_SEGMENT_LINES = 80
+
+# The thrust axis spans these percentiles of the samples (plus a margin); see _thrusts_figure.
+THRUST_AXIS_PERCENTILE = 0.5
+PLOT_NAMES = ("errors", "rotor_thrusts", "world_3d", "trajectory_profile")
+
+
+def _pulse_intervals(pulses, t_first: float, t_last: float) -> np.ndarray:
+    """(K, 2) array of [t_start, t_end] (s) of the pulses, clipped to the logged interval."""
+    intervals = []
+    for index, pulse in enumerate(pulses):
+        start, end = float(pulse.t_start_s), float(pulse.t_end_s)
+        if not end > start:
+            raise ValueError(f"force pulse {index}: t_end_s={end} must exceed t_start_s={start}")
+        start, end = max(start, t_first), min(end, t_last)
+        if end > start:
+            intervals.append((start, end))
+    return np.array(intervals, dtype=float).reshape(-1, 2)
+
+
+def plot_data(*, world, plan, log, pulses=()) -> dict:
+    """Returns the arrays that write_plots draws.
+
+    Args:
+      world: World (bounds_min, bounds_max, blocks).
+      plan: Plan (trajectory: PiecewisePolynomial 3x1; search.path (M,3); pruned_path;
+        waypoints), metres and seconds.
+      log: FlightLog.
+      pulses: ForcePulse objects.
+
+    Returns:
+      dict with t_s, position_error_m (|p - p_des|), attitude_error (Psi), rotor_thrusts_N (N,4),
+      pulse_intervals_s (K,2), planned_t_s, planned_position_W_m (S,3), planned_speed_m_s,
+      planned_acceleration_m_s2, segment_times_s, grid_path_W_m, pruned_path_W_m,
+      waypoints_W_m, flown_position_W_m, bounds_min, bounds_max.
+    """
+    t_s = np.asarray(log.t_s, dtype=float)
+    if t_s.ndim != 1 or t_s.size < 1:
+        raise ValueError(f"FlightLog.t_s must be a non-empty 1-D array, got shape {t_s.shape}")
+    state = np.asarray(log.state, dtype=float)
+    desired = np.asarray(log.desired, dtype=float)
+    thrusts = np.asarray(log.rotor_thrusts_N, dtype=float)
+    for name, array, width in (("state", state, 12), ("desired", desired, 18),
+                               ("rotor_thrusts_N", thrusts, 4)):
+        if array.shape != (t_s.size, width):
+            raise ValueError(f"FlightLog.{name} must have shape ({t_s.size}, {width}), "
+                             f"got {array.shape}")
+    # e_p = p - p_des (Lee, Leok, McClamroch 2010, eq. 6): position error in W.
+    e_p = state[:, 0:3] - desired[:, 0:3]
+    position_error_m = np.sqrt(np.einsum("ij,ij->i", e_p, e_p))
+
+    trajectory = plan.trajectory
+    t0, t1 = trajectory.start_time(), trajectory.end_time()
+    count = max(2, int(np.ceil((t1 - t0) * PLANNED_SAMPLES_PER_S)) + 1)
+    planned_t_s = np.linspace(t0, t1, count)
+    planned_position = trajectory.vector_values(planned_t_s).T
+    velocity = trajectory.MakeDerivative(1).vector_values(planned_t_s).T
+    acceleration = trajectory.MakeDerivative(2).vector_values(planned_t_s).T
+    return {
+        "t_s": t_s,
+        "position_error_m": position_error_m,
+        "attitude_error": np.asarray(log.attitude_error, dtype=float).reshape(-1),
+        "rotor_thrusts_N": thrusts,
+        "pulse_intervals_s": _pulse_intervals(pulses, t_s[0], t_s[-1]),
+        "planned_t_s": planned_t_s,
+        "planned_position_W_m": planned_position,
+        "planned_speed_m_s": np.linalg.norm(velocity, axis=1),
+        "planned_acceleration_m_s2": np.linalg.norm(acceleration, axis=1),
+        "segment_times_s": np.asarray(trajectory.get_segment_times(), dtype=float),
+        "grid_path_W_m": np.asarray(plan.search.path, dtype=float).reshape(-1, 3),
+        "pruned_path_W_m": np.asarray(plan.pruned_path, dtype=float).reshape(-1, 3),
+        "waypoints_W_m": np.asarray(plan.waypoints, dtype=float).reshape(-1, 3),
+        "flown_position_W_m": state[:, 0:3],
+        "bounds_min": np.asarray(world.bounds_min, dtype=float),
+        "bounds_max": np.asarray(world.bounds_max, dtype=float),
+    }
+
+
+def _shade_pulses(axes, intervals) -> None:
+    for k, (start, end) in enumerate(intervals):
+        axes.axvspan(start, end, color=PULSE_SHADE_RGBA, lw=0,
+                     label="force pulse" if k == 0 else None)
+
+
+def _save(figure, path: pathlib.Path) -> pathlib.Path:
+    """Saves `figure` as PNG at `path` atomically (temp file + os.replace)."""
+    with atomic_writer(path, binary=True) as stream:
+        figure.savefig(stream, format="png", dpi=DPI)
+    return path
+
+
+def _errors_figure(Figure, data, scenario_name):
+    figure = Figure(figsize=(8.0, 6.0), layout="constrained")
+    top, bottom = figure.subplots(2, 1, sharex=True)
+    t_s, e_p, psi = data["t_s"], data["position_error_m"], data["attitude_error"]
+    for axes in (top, bottom):
+        _shade_pulses(axes, data["pulse_intervals_s"])
+        axes.grid(True, alpha=0.3)
+    top.plot(t_s, e_p, color="#1f4e9c", lw=1.4, label="|e_p|")
+    top.set_ylabel("position error |e_p| (m)")
+    peak = int(np.argmax(e_p))
+    top.plot([t_s[peak]], [e_p[peak]], "o", color="#1f4e9c", ms=4)
+    top.annotate(f"max {e_p[peak]:.3f} m at {t_s[peak]:.1f} s", (t_s[peak], e_p[peak]),
+                 textcoords="offset points", xytext=(8, -4), fontsize=9)
+    top.legend(loc="upper right", fontsize=9)
+    bottom.plot(t_s, psi, color="#b03a2e", lw=1.4, label="Psi")
+    bottom.set_ylabel("attitude error Psi (-)")
+    bottom.set_xlabel("time t (s)")
+    bottom.legend(loc="upper right", fontsize=9)
+    top.set_ylim(bottom=0.0)
+    bottom.set_ylim(bottom=0.0)
+    top.set_xlim(t_s[0], t_s[-1])
+    figure.suptitle(f"{scenario_name}: (a) position error |e_p| and attitude error Psi")
+    return figure
+
+
+def _thrusts_figure(Figure, data, scenario_name):
+    figure = Figure(figsize=(8.0, 4.5), layout="constrained")
+    axes = figure.subplots()
+    _shade_pulses(axes, data["pulse_intervals_s"])
+    for rotor in range(4):
+        axes.plot(data["t_s"], data["rotor_thrusts_N"][:, rotor], color=ROTOR_COLOURS[rotor],
+                  lw=1.2, label=ROTOR_LABELS[rotor])
+    axes.set_xlabel("time t (s)")
+    axes.set_ylabel("rotor thrust f_i (N)")
+    axes.set_xlim(data["t_s"][0], data["t_s"][-1])
+    # A brief spike (the study's initial 10 degree yaw error against its small drag-torque
+    # coefficient asks for hundreds of newtons for a few milliseconds) would flatten every other
+    # curve: scale the axis to the bulk of the samples and say what lies off it.
+    thrusts = data["rotor_thrusts_N"]
+    low, high = np.percentile(thrusts, [THRUST_AXIS_PERCENTILE, 100.0 - THRUST_AXIS_PERCENTILE])
+    pad = 0.15 * (high - low) + 0.5
+    if thrusts.min() < low - pad or thrusts.max() > high + pad:
+        axes.set_ylim(low - pad, high + pad)
+        off = np.nonzero((thrusts < low - pad) | (thrusts > high + pad))[0]
+        axes.annotate(f"off scale: {thrusts.min():.1f} to {thrusts.max():.1f} N during "
+                      f"t = {data['t_s'][off[0]]:.2f}-{data['t_s'][off[-1]]:.2f} s",
+                      (0.01, 0.97), xycoords="axes fraction", va="top", fontsize=9,
+                      bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8})
+    axes.grid(True, alpha=0.3)
+    figure.legend(loc="outside lower center", fontsize=9, ncols=5)
+    axes.set_title(f"{scenario_name}: (b) thrust of each rotor")
+    return figure
+
+
+def _box_faces(lo, hi):
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    corners = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                        [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]])
+    faces = [(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (2, 3, 7, 6), (1, 2, 6, 5), (0, 3, 7, 4)]
+    return [corners[list(face)] for face in faces]
+
+
+def _world_figure(Figure, data, world, scenario_name):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    figure = Figure(figsize=(9.0, 7.5), layout="constrained")
+    # Paths are drawn over the boxes (zorder instead of depth sorting): walls would hide them.
+    axes = figure.add_subplot(projection="3d", computed_zorder=False)
+    for block in world.blocks:
+        rgba = tuple(float(c) for c in block.rgba)
+        faces = Poly3DCollection(_box_faces(np.asarray(block.min, float),
+                                            np.asarray(block.max, float)),
+                                 facecolor=(*rgba[:3], BOX_FACE_ALPHA),
+                                 edgecolor=(*rgba[:3], 0.9), linewidth=0.6, zorder=1)
+        axes.add_collection3d(faces)
+    grid_path = data["grid_path_W_m"]
+    axes.plot(*grid_path.T, color=GRID_PATH_COLOUR, lw=0.8, ls=":", marker=".", ms=2,
+              label=f"grid path ({len(grid_path)} cells)", zorder=5)
+    waypoints = data["waypoints_W_m"]
+    axes.plot(*waypoints.T, ls="none", marker="o", ms=5, color=WAYPOINT_COLOUR,
+              label=f"waypoints ({len(waypoints)})", zorder=5)
+    pruned = data["pruned_path_W_m"]
+    axes.plot(*pruned.T, ls="none", marker="s", ms=7, mfc="none", color=WAYPOINT_COLOUR,
+              label=f"pruned path ({len(pruned)})", zorder=5)
+    axes.plot(*data["planned_position_W_m"].T, color=PLANNED_COLOUR, lw=1.8,
+              label="planned trajectory", zorder=5)
+    flown = data["flown_position_W_m"]
+    axes.plot(*flown.T, color=FLOWN_COLOUR, lw=1.2, label="flown path", zorder=5)
+    axes.plot(*flown[0], marker="^", color="#2ca02c", ms=8, ls="none", label="start", zorder=5)
+    axes.plot(*flown[-1], marker="*", color="#d62728", ms=11, ls="none", label="end", zorder=5)
+    lo, hi = data["bounds_min"], data["bounds_max"]
+    axes.set_xlim(lo[0], hi[0])
+    axes.set_ylim(lo[1], hi[1])
+    axes.set_zlim(lo[2], hi[2])
+    axes.set_box_aspect(tuple(np.maximum(hi - lo, 1e-6)))  # equal aspect: metres on every axis
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_zlabel("z (m)")
+    axes.view_init(elev=28, azim=-60)
+    axes.legend(loc="upper left", fontsize=8)
+    axes.set_title(f"{scenario_name}: world, path and trajectories")
+    return figure
+
+
+def _profile_figure(Figure, data, scenario_name):
+    figure = Figure(figsize=(8.0, 5.5), layout="constrained")
+    top, bottom = figure.subplots(2, 1, sharex=True)
+    t_s = data["planned_t_s"]
+    for axes in (top, bottom):
+        breaks = data["segment_times_s"]
+        for k, t_break in enumerate(breaks if len(breaks) <= MAX_SEGMENT_LINES else ()):
+            axes.axvline(t_break, color="0.6", lw=0.7, ls=":",
+                         label="segment boundary" if k == 0 else None)
+        axes.grid(True, alpha=0.3)
+    top.plot(t_s, data["planned_speed_m_s"], color=PLANNED_COLOUR, lw=1.5, label="|v_des|")
+    top.set_ylabel("planned speed |v| (m/s)")
+    bottom.plot(t_s, data["planned_acceleration_m_s2"], color="#c0392b", lw=1.5,
+                label="|a_des|")
+    bottom.set_ylabel("planned acceleration |a| (m/s²)")
+    bottom.set_xlabel("time t (s)")
+    top.set_ylim(bottom=0.0)
+    bottom.set_ylim(bottom=0.0)
+    top.set_xlim(t_s[0], t_s[-1])
+    top.legend(loc="upper right", fontsize=9)
+    bottom.legend(loc="upper right", fontsize=9)
+    figure.suptitle(f"{scenario_name}: planned trajectory speed and acceleration")
+    return figure
+
+
+def write_plots(*, scenario_name, world, plan, log, pulses, out_dir) -> dict[str, pathlib.Path]:
+    """Writes errors.png, rotor_thrusts.png, world_3d.png, trajectory_profile.png in out_dir.
+
+    Returns:
+      {plot name: path}, names as PLOT_NAMES.
+    """
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = make_figures(scenario_name=scenario_name, world=world, plan=plan, log=log,
+                           pulses=pulses)
+    return {name: _save(figure, out_dir / f"{name}.png") for name, figure in figures.items()}
+
+
+def make_figures(*, scenario_name, world, plan, log, pulses) -> dict:
+    """Returns {plot name: matplotlib Figure} (not yet drawn), names as PLOT_NAMES."""
+    from matplotlib.figure import Figure  # no pyplot: no global state, no GUI backend
+
+    data = plot_data(world=world, plan=plan, log=log, pulses=pulses)
+    return {
+        "errors": _errors_figure(Figure, data, scenario_name),
+        "rotor_thrusts": _thrusts_figure(Figure, data, scenario_name),
+        "world_3d": _world_figure(Figure, data, world, scenario_name),
+        "trajectory_profile": _profile_figure(Figure, data, scenario_name),
+    }

@@ -1,0 +1,339 @@
+"""The whole planner: grid -> search -> pruning -> time allocation + minimum snap -> collision loop.
+
+Seed study, fig. 3: the inflated occupancy grid is searched (A* or Dijkstra), the grid path is
+pruned to the waypoints a straight segment can connect, segment times are optimized (section C,
+"Time allocation") for the minimum-snap trajectory (sections B and C), and the trajectory is
+checked exactly against the inflated boxes and the bounds (drake_quad.planning.trajectory_collision).
+Section D: every segment that collides gets the midpoint of its two waypoints inserted, and the
+times and the trajectory are re-solved, up to `max_collision_iterations` rounds. The midpoint is
+a valid waypoint: the waypoints of a segment lie on one straight pruned segment, which prune_path
+tested collision-free, so every point between them is free. Should collisions remain, the
+waypoints between the two pruned waypoints that enclose each colliding segment are replaced by the
+grid path's points between them (cell centres of free cells, 26-connected, so every straight step
+is free); a collision after that raises PlanningError naming the segment and the obstacle.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_quad.errors import PlanningError
+from drake_quad.planning.grid import OccupancyGrid
+from drake_quad.planning.minsnap import min_snap
+from drake_quad.planning.prune import prune_path
+from drake_quad.planning.search import PLANNERS, find_path
+from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, allocate_times
+from drake_quad.planning.trajectory_collision import Collision, find_collisions, first_collision_per_segment
+
+POLYNOMIAL_ORDER = 9
+TIME_ALLOCATION_METHODS = ("fast", "seed")
+TIMING_KEYS = ("grid", "search", "prune", "min_snap", "time_allocation", "collision", "total")
+
+
+@dataclass
+class PlanConfig:
+    """Settings of plan(); load from YAML with pydrake.common.yaml.yaml_load_typed."""
+
+    # Edge length of a grid cell (m).
+    resolution: float = 0.1
+    # Obstacle inflation on the x and y faces, for the vehicle's size (m); the seed uses 0.25.
+    margin_xy: float = 0.25
+    # Obstacle inflation on the z faces (m); the seed uses 0.15.
+    margin_z: float = 0.15
+    # Graph search: "astar" or "dijkstra".
+    planner: str = "astar"
+    # Time penalty c_tau in J = snap cost + c_tau * sum(T_i) (m^2 s^-8); the seed uses 50.
+    c_tau: float = 50.0
+    # Time allocation: "fast" (analytic gradient, L-BFGS-B) or "seed" (the study's descent).
+    time_allocation: str = "fast"
+    # Total trajectory duration (s); None lets the time penalty decide it.
+    total_duration_s: float | None = None
+    # Seed of the random initial segment times of the "seed" method (non-negative integer).
+    seed: int = 0
+    # Rounds of midpoint insertion before the grid-path fallback (count, >= 0).
+    max_collision_iterations: int = 10
+    # Iteration cap of one time-allocation run (count, >= 1; L-BFGS-B iterations or descent steps).
+    max_time_allocation_iterations: int = DEFAULT_MAX_ITERATIONS
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first field whose value is out of range."""
+
+        def real(name, *, positive, allow_none=False):
+            value = getattr(self, name)
+            if value is None and allow_none:
+                return
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"PlanConfig.{name} must be a finite number, got {value!r}")
+            if positive and not value > 0:
+                raise ValueError(f"PlanConfig.{name} must be > 0, got {value!r}")
+            if not positive and not value >= 0:
+                raise ValueError(f"PlanConfig.{name} must be >= 0, got {value!r}")
+
+        def integer(name, minimum):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+                raise ValueError(f"PlanConfig.{name} must be an integer >= {minimum}, got {value!r}")
+
+        real("resolution", positive=True)
+        real("margin_xy", positive=False)
+        real("margin_z", positive=False)
+        if self.planner not in PLANNERS:
+            raise ValueError(f"PlanConfig.planner is {self.planner!r}; choose one of {', '.join(PLANNERS)}")
+        real("c_tau", positive=True)
+        if self.time_allocation not in TIME_ALLOCATION_METHODS:
+            raise ValueError(f"PlanConfig.time_allocation is {self.time_allocation!r}; choose one of "
+                             f"{', '.join(TIME_ALLOCATION_METHODS)}")
+        real("total_duration_s", positive=True, allow_none=True)
+        integer("seed", 0)
+        integer("max_collision_iterations", 0)
+        integer("max_time_allocation_iterations", 1)
+
+
+@dataclass
+class CollisionIteration:
+    """One trajectory of the collision loop and what the loop did about it."""
+
+    # Waypoints of this trajectory, (K+1, 3) m.
+    waypoints: np.ndarray
+    # Segment durations (K,) s.
+    segment_durations: np.ndarray
+    # (K, 3, 10) coefficients, ascending powers of local time (s).
+    coefficients: np.ndarray
+    # Collisions found (empty: collision-free).
+    collisions: list[Collision]
+    # "done", "midpoints" (inserted midpoints), "grid_path" (inserted grid-path points) or "failed".
+    action: str
+
+
+@dataclass(eq=False)
+class Plan:
+    """Everything plan() computed, from the grid to the final trajectory."""
+
+    world: object
+    # Start and goal positions, world frame (m).
+    start: np.ndarray
+    goal: np.ndarray
+    config: PlanConfig
+    grid: OccupancyGrid
+    # The grid search (its path: exact start, cell centres, exact goal; m).
+    search: object
+    # Pruned grid path (M, 3) m, and the index of each of its points in search.path.
+    pruned_path: np.ndarray
+    pruned_indices: np.ndarray
+    # Final waypoints (K+1, 3) m: the pruned path plus inserted points.
+    waypoints: np.ndarray
+    # pydrake PiecewisePolynomial (3x1), breaks at cumulative times from 0 (s).
+    trajectory: object
+    # (K,) s.
+    segment_durations: np.ndarray
+    # Integral of the squared snap summed over x, y, z (m^2 s^-7).
+    snap_cost: float
+    # snap_cost + c_tau * sum(segment_durations).
+    total_cost: float
+    # Waypoints added by the collision loop (midpoints and grid-path points, less any midpoints the
+    # grid-path fallback replaced).
+    inserted_waypoints: int
+    # The final trajectory has no collision with the inflated boxes or the bounds.
+    collision_free: bool
+    # (K, 3, 10) ascending powers of local time tau in [0, T_i] (s).
+    coefficients: np.ndarray
+    # The final time allocation (TimeAllocationResult).
+    time_allocation: object
+    # Wall-clock seconds per stage (perf_counter): grid, search, prune, min_snap, time_allocation,
+    # collision, total.
+    timings_s: dict
+    # Every trajectory the collision loop checked, first to last.
+    collision_history: list[CollisionIteration] = field(default_factory=list)
+
+
+def _point(value, which: str, world) -> np.ndarray:
+    if value is None:
+        value = getattr(world, which)
+    if value is None:
+        raise ValueError(f"no {which} given and the world {getattr(world, 'source', '') or world.name!r} "
+                         f"defines none")
+    point = np.asarray(value, dtype=float)
+    if point.shape != (3,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"{which} must be three finite coordinates (m), got {value!r}")
+    return point
+
+
+def _indices_in_path(pruned: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Index in `path` of each point of `pruned` (a subsequence of it), in order."""
+    indices = []
+    cursor = 0
+    for n, point in enumerate(pruned):
+        matches = np.flatnonzero(np.all(path[cursor:] == point, axis=1))
+        if matches.size == 0:
+            raise RuntimeError(f"pruned point {n} {point.tolist()} is not a later point of the grid path")
+        cursor += int(matches[0])
+        indices.append(cursor)
+    return np.array(indices, dtype=int)
+
+
+def plan(world, start=None, goal=None, config: PlanConfig | None = None) -> Plan:
+    """Plans a collision-free minimum-snap trajectory from start to goal through `world`.
+
+    Args:
+        world: a drake_quad.World.
+        start, goal: (3,) positions (m, world frame); default world.start / world.goal.
+        config: PlanConfig (defaults when None); validated here.
+
+    Returns:
+        Plan.
+
+    Raises:
+        ValueError: a missing or malformed start/goal, or a bad config field.
+        PointError, NoPathError: from the grid search.
+        PlanningError: the trajectory still collides after the grid-path fallback.
+    """
+    config = PlanConfig() if config is None else config
+    config.validate()
+    start = _point(start, "start", world)
+    goal = _point(goal, "goal", world)
+    timings = dict.fromkeys(TIMING_KEYS, 0.0)
+    t_begin = time.perf_counter()
+
+    grid = OccupancyGrid.from_world(world, resolution=config.resolution, margin_xy=config.margin_xy,
+                                    margin_z=config.margin_z)
+    t_grid = time.perf_counter()
+    timings["grid"] = t_grid - t_begin
+    search = find_path(grid, start, goal, planner=config.planner)
+    t_search = time.perf_counter()
+    timings["search"] = t_search - t_grid
+    lo, hi = grid.inflated_min, grid.inflated_max
+    bounds_min, bounds_max = grid.bounds_min, grid.bounds_max
+    grid_path = np.asarray(search.path, dtype=float)
+    pruned = prune_path(grid_path, lo, hi, bounds_min, bounds_max)
+    pruned_indices = _indices_in_path(pruned, grid_path)
+    timings["prune"] = time.perf_counter() - t_search
+
+    # Waypoints with their index in the grid path (None for inserted midpoints). A one-point
+    # path (start == goal) becomes a single zero-length segment: a hover.
+    points = [p for p in pruned] if len(pruned) > 1 else [pruned[0], pruned[0]]
+    anchors = list(pruned_indices) if len(pruned) > 1 else [0, 0]
+    initial_count = len(points)
+
+    def solve():
+        t0 = time.perf_counter()
+        allocation = allocate_times(np.array(points), c_tau=config.c_tau, method=config.time_allocation,
+                                    seed=config.seed, total_duration=config.total_duration_s,
+                                    max_iterations=config.max_time_allocation_iterations)
+        t1 = time.perf_counter()
+        solution = min_snap(np.array(points), allocation.durations)
+        t2 = time.perf_counter()
+        collisions = find_collisions(solution.coefficients, solution.durations, lo, hi, bounds_min,
+                                     bounds_max, grid.box_names)
+        timings["time_allocation"] += t1 - t0
+        timings["min_snap"] += t2 - t1
+        timings["collision"] += time.perf_counter() - t2
+        iteration = CollisionIteration(waypoints=np.array(points), segment_durations=solution.durations.copy(),
+                                       coefficients=solution.coefficients.copy(), collisions=collisions,
+                                       action="done")
+        history.append(iteration)
+        return allocation, solution, first_collision_per_segment(collisions)
+
+    history: list[CollisionIteration] = []
+    for round_index in range(config.max_collision_iterations + 1):
+        allocation, solution, colliding = solve()
+        if not colliding or round_index == config.max_collision_iterations:
+            break
+        history[-1].action = "midpoints"
+        for segment in sorted(colliding, reverse=True):
+            points.insert(segment + 1, 0.5 * (points[segment] + points[segment + 1]))
+            anchors.insert(segment + 1, None)
+
+    if colliding:
+        history[-1].action = "grid_path"
+        # The enclosing pruned waypoints of each colliding segment: spans [a, b] of waypoint indices.
+        spans = set()
+        for segment in colliding:
+            a = max(n for n in range(segment + 1) if anchors[n] is not None)
+            b = min(n for n in range(segment + 1, len(points)) if anchors[n] is not None)
+            spans.add((a, b))
+        for a, b in sorted(spans, reverse=True):
+            first, last = anchors[a], anchors[b]
+            points[a : b + 1] = list(grid_path[first : last + 1])
+            anchors[a : b + 1] = list(range(first, last + 1))
+        allocation, solution, colliding = solve()
+        if colliding:
+            history[-1].action = "failed"
+            hit = colliding[min(colliding)]
+            raise PlanningError(
+                f"the trajectory still collides after {config.max_collision_iterations} rounds of "
+                f"midpoint insertion and the grid-path fallback: segment {hit.segment} (of "
+                f"{len(points) - 1}) enters {hit.obstacle!r} at t = {hit.t_global_s:.3f} s, "
+                f"point {np.round(hit.point_W, 3).tolist()} m")
+
+    durations = solution.durations.copy()
+    trajectory = solution.trajectory  # the PiecewisePolynomial is built here
+    timings["total"] = time.perf_counter() - t_begin
+    return Plan(
+        world=world,
+        start=start,
+        goal=goal,
+        config=config,
+        grid=grid,
+        search=search,
+        pruned_path=pruned,
+        pruned_indices=pruned_indices,
+        waypoints=np.array(points),
+        trajectory=trajectory,
+        segment_durations=durations,
+        snap_cost=float(solution.snap_cost),
+        total_cost=float(solution.snap_cost + config.c_tau * durations.sum()),
+        inserted_waypoints=len(points) - initial_count,
+        collision_free=not colliding,
+        coefficients=solution.coefficients.copy(),
+        time_allocation=allocation,
+        timings_s=timings,
+        collision_history=history,
+    )
+
+
+def _floats(array) -> list:
+    return np.asarray(array, dtype=float).tolist()
+
+
+def plan_to_dict(plan: Plan) -> dict:
+    """The content of plan.json: plain lists, floats, ints and strings (JSON-serializable)."""
+    grid = plan.grid
+    allocation = plan.time_allocation
+    return {
+        "world": str(plan.world.source),
+        "start": _floats(plan.start),
+        "goal": _floats(plan.goal),
+        "planner": plan.config.planner,
+        "grid": {
+            "resolution": _floats(grid.resolution),
+            "shape": [int(n) for n in grid.shape],
+            "margin_xy": float(grid.margin_xy),
+            "margin_z": float(grid.margin_z),
+        },
+        "search": {
+            "nodes_expanded": int(plan.search.nodes_expanded),
+            "path_length_m": float(plan.search.length_m),
+            "path": _floats(plan.search.path),
+        },
+        "pruned_path": _floats(plan.pruned_path),
+        "timings_s": {key: float(plan.timings_s[key]) for key in TIMING_KEYS},
+        "trajectory": {
+            "waypoints": _floats(plan.waypoints),
+            "segment_durations": _floats(plan.segment_durations),
+            "duration_s": float(np.sum(plan.segment_durations)),
+            "snap_cost": float(plan.snap_cost),
+            "total_cost": float(plan.total_cost),
+            "polynomial_order": POLYNOMIAL_ORDER,
+            "coefficients": _floats(plan.coefficients),
+            "collision_free": bool(plan.collision_free),
+            "inserted_waypoints": int(plan.inserted_waypoints),
+            "collision_iterations": len(plan.collision_history),
+            "time_allocation": {
+                "method": str(allocation.method),
+                "iterations": int(allocation.iterations),
+                "warning": None if allocation.warning is None else str(allocation.warning),
+            },
+        },
+    }

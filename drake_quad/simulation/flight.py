@@ -1,0 +1,502 @@
+"""Build the flight Diagram, simulate it, and measure how well the vehicle tracked its plan.
+
+The Diagram (see diagrams/diagram_graph.py for a picture):
+
+  TrajectorySource (planned p_WD and derivatives up to snap) --+
+  ConstantVectorSource (psi_d, 0, 0) ----------- Multiplexer --+--> controller.desired
+  QuadrotorPlant.state ---------------------------------------------> controller.state
+  controller.rotor_thrusts -----------------------------------------> QuadrotorPlant.rotor_thrusts
+  ExternalForceInjector.external_force -----------------------------> QuadrotorPlant.external_force
+
+With `estimate_forces` (SE(3) controller only) a ForceEstimator ("force_estimator") reads
+QuadrotorPlant.state and controller.rotor_thrusts and feeds controller.external_force_estimate
+(a function of the estimator's own state) and controller.external_force_estimate_rates (which
+read the plant state, never the rotor thrusts), so the loop has no algebraic loop.
+
+VectorLogSinks record the state, the reference, the attitude error, the rotor thrusts and the
+external force at a fixed period. A Simulator monitor stops the run when the vehicle's centre
+of mass enters a true (uninflated) box, reaches the floor or leaves the bounds: the collision is
+reported, not raised.
+"""
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+
+from drake_quad.control.force_estimator import ForceEstimator
+from drake_quad.control.registry import make_controller
+from drake_quad.errors import ScenarioError
+from drake_quad.planning.planner import plan as make_plan
+from drake_quad.planning.planner import plan_to_dict
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.forces import ExternalForceInjector
+from drake_quad.simulation.log import FlightLog
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.scenario import ERROR_CONTROLLED_INTEGRATORS
+
+# The report's `samples` are written at this rate or finer (Hz).
+REPORT_SAMPLE_RATE_HZ = 50.0
+
+
+@dataclass
+class Collision:
+    """Where and when the vehicle's centre of mass first hit something."""
+
+    time_s: float
+    position_W_m: list
+    obstacle: str  # a box name, "floor", or "bounds"
+
+
+@dataclass
+class FlightDiagram:
+    """The built Diagram and handles to its parts."""
+
+    diagram: object
+    plant: QuadrotorPlant
+    controller: object
+    force_injector: ExternalForceInjector
+    loggers: dict  # signal name -> VectorLogSink
+    force_estimator: ForceEstimator | None = None
+
+
+@dataclass
+class FlightResult:
+    scenario: object
+    plan: object
+    world: object
+    log: FlightLog
+    metrics: dict
+    collision: Collision | None
+
+
+def initial_state(scenario, start_W_m) -> np.ndarray:
+    """The study's perturbed initial state (12,): start + offsets, see InitialPerturbation."""
+    p = scenario.initial_perturbation
+    x0 = np.zeros(12)
+    x0[0:3] = np.asarray(start_W_m, dtype=float) + p.position_m
+    x0[3:6] = p.velocity_m_s
+    x0[6:9] = p.euler_zxy_rad
+    x0[9:12] = p.body_rates_rad_s
+    return x0
+
+
+def flight_duration_s(scenario, trajectory_duration_s: float) -> float:
+    """Trajectory + hover, and at least `settle_after_last_pulse_s` after the last pulse."""
+    sim = scenario.simulation
+    if sim.duration_s is not None:
+        return sim.duration_s
+    duration = trajectory_duration_s + sim.hover_s
+    if scenario.forces:
+        last_end = max(pulse.t_end_s for pulse in scenario.forces)
+        duration = max(duration, last_end + sim.settle_after_last_pulse_s)
+    return duration
+
+
+def build_flight_diagram(scenario, plan, *, controller_vehicle=None) -> FlightDiagram:
+    """Assembles plant, controller, reference and disturbance into one Diagram.
+
+    Args:
+      scenario: a Scenario (vehicle, controller, gains, yaw, forces, log period).
+      plan: a Plan; its PiecewisePolynomial is the reference.
+      controller_vehicle: the vehicle model the controller believes in (default: the plant's),
+        for studies of model mismatch.
+    """
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(params=scenario.vehicle))
+    controller = builder.AddNamedSystem("controller", make_controller(
+        scenario.controller, vehicle=controller_vehicle or scenario.vehicle, scenario=scenario))
+    # Past its end a PiecewisePolynomial holds its final value; the end derivatives are zero,
+    # so the reference becomes a hover at the goal.
+    trajectory = builder.AddNamedSystem(
+        "trajectory", TrajectorySource(plan.trajectory, output_derivative_order=4))
+    yaw = builder.AddNamedSystem("yaw_reference",
+                                 ConstantVectorSource([scenario.yaw_rad, 0.0, 0.0]))
+    desired = builder.AddNamedSystem("desired", Multiplexer([15, 3]))
+    forces = builder.AddNamedSystem("external_forces",
+                                    ExternalForceInjector(pulses=list(scenario.forces)))
+
+    builder.Connect(trajectory.get_output_port(), desired.get_input_port(0))
+    builder.Connect(yaw.get_output_port(), desired.get_input_port(1))
+    builder.Connect(desired.get_output_port(), controller.get_desired_input_port())
+    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+    builder.Connect(controller.get_rotor_thrusts_output_port(),
+                    plant.get_rotor_thrusts_input_port())
+    builder.Connect(forces.get_external_force_output_port(),
+                    plant.get_external_force_input_port())
+    logged = [("state", plant.get_state_output_port()),
+              ("desired", desired.get_output_port()),
+              ("attitude_error", controller.get_attitude_error_output_port()),
+              ("rotor_thrusts", controller.get_rotor_thrusts_output_port()),
+              ("external_force", forces.get_external_force_output_port())]
+
+    estimator = None
+    if scenario.estimate_forces:
+        if scenario.controller != "se3":
+            raise ScenarioError(
+                f"{scenario.name or 'scenario'}: 'estimate_forces' is true, but the force "
+                f"estimate feeds only the se3 controller, and 'controller' is "
+                f"{scenario.controller!r}")
+        # The estimator uses the controller's model of the vehicle: a mismatch shows up in
+        # the estimate (as a force), which the controller then cancels.
+        estimator = ForceEstimator.AddToBuilder(
+            builder=builder, vehicle=controller_vehicle or scenario.vehicle,
+            config=scenario.force_estimator, plant=plant, controller=controller,
+            name="force_estimator")
+        logged.append(("external_force_estimate",
+                       estimator.get_external_force_estimate_output_port()))
+
+    period = scenario.simulation.log_period_s
+    loggers = {}
+    for name, port in logged:
+        logger = LogVectorOutput(port, builder, period)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+    diagram = builder.Build()
+    diagram.set_name("drake_quad_flight")
+    return FlightDiagram(diagram=diagram, plant=plant, controller=controller,
+                         force_injector=forces, loggers=loggers, force_estimator=estimator)
+
+
+class CollisionMonitor:
+    """A Simulator monitor: terminates the run when the centre of mass hits something.
+
+    After every integrator step it tests the straight chord from the previous step's position
+    to the new one, so a box thinner than one step's travel is not skipped: a box is hit when
+    the chord enters its open interior (exact slab test, Kay and Kajiya 1986), the floor when
+    z <= the bounds' lowest z, the bounds when the position leaves them (the bounds are convex,
+    so the end points decide). The reported time is the end of that step (its length is at most
+    `simulation.max_step_s`), the position the chord's entry point. Plain float arithmetic,
+    with a bounding-box rejection first: this runs thousands of times per flight.
+    """
+
+    def __init__(self, *, world, plant, root_context):
+        self._plant = plant
+        self._state = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
+        self._checker = ChordChecker(world)
+        self._previous = None
+        self.collision = None
+
+    def __call__(self, root_context):
+        state = self._state
+        p1 = (state.GetAtIndex(0), state.GetAtIndex(1), state.GetAtIndex(2))
+        p0 = self._previous if self._previous is not None else p1
+        self._previous = p1
+        found = self._checker.hit(p0, p1)
+        if found is None:
+            return EventStatus.Succeeded()
+        obstacle, point = found
+        self.collision = Collision(time_s=root_context.get_time(), position_W_m=list(point),
+                                   obstacle=obstacle)
+        return EventStatus.ReachedTermination(
+            self._plant, f"collision with {obstacle} at t = {root_context.get_time():.3f} s")
+
+
+class ChordChecker:
+    """What a straight chord of the flown path hits: true boxes, the floor, the bounds."""
+
+    def __init__(self, world):
+        lo, hi = world.box_arrays()
+        self._boxes = [(tuple(map(float, a)), tuple(map(float, b)), box.name)
+                       for a, b, box in zip(lo, hi, world.blocks)]
+        self._bounds_min = tuple(map(float, world.bounds_min))
+        self._bounds_max = tuple(map(float, world.bounds_max))
+
+    def hit(self, p0, p1):
+        """Returns (name, entry point) of what the chord p0 -> p1 hits first, or None."""
+        (x0, y0, z0), (x1, y1, z1) = self._bounds_min, self._bounds_max
+        x, y, z = p1
+        if z <= z0:
+            return "floor", p1
+        if not (x0 <= x <= x1 and y0 <= y <= y1 and z <= z1):
+            return "bounds", p1
+        first = None
+        for lo, hi, name in self._boxes:
+            t = _chord_entry(p0, p1, lo, hi)
+            if t is not None and (first is None or t < first[0]):
+                first = (t, name)
+        if first is None:
+            return None
+        t = first[0]
+        return first[1], tuple(a + t * (b - a) for a, b in zip(p0, p1))
+
+
+def _chord_entry(p0, p1, lo, hi):
+    """Fraction t in [0, 1] where the segment p0 -> p1 enters the open box (lo, hi), or None."""
+    t_enter, t_exit = 0.0, 1.0
+    for a, b, low, high in zip(p0, p1, lo, hi):
+        if (a <= low and b <= low) or (a >= high and b >= high):
+            return None  # both ends beyond one face: the common case, rejected at once
+        d = b - a
+        if d == 0.0:
+            continue  # parallel to this slab and strictly inside it
+        t_low, t_high = (low - a) / d, (high - a) / d
+        if t_low > t_high:
+            t_low, t_high = t_high, t_low
+        t_enter = max(t_enter, t_low)
+        t_exit = min(t_exit, t_high)
+        if t_enter >= t_exit:
+            return None
+    return t_enter
+
+
+def _make_simulator(flight: FlightDiagram, scenario, x0):
+    simulator = Simulator(flight.diagram)
+    sim = scenario.simulation
+    integrator = ResetIntegratorFromFlags(simulator, sim.integrator, sim.max_step_s)
+    if sim.integrator in ERROR_CONTROLLED_INTEGRATORS:
+        integrator.set_target_accuracy(sim.accuracy)
+    context = simulator.get_mutable_context()
+    flight.plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+    return simulator
+
+
+def _read_log(flight: FlightDiagram, root_context) -> FlightLog:
+    def data(name):
+        logger = flight.loggers[name]
+        log = logger.FindLog(root_context)
+        return log.sample_times().copy(), log.data().T.copy()
+
+    t, state = data("state")
+    n = len(t)
+    # All loggers share the period; a terminated run may leave one a sample short.
+    desired = data("desired")[1]
+    attitude_error = data("attitude_error")[1]
+    thrusts = data("rotor_thrusts")[1]
+    force = data("external_force")[1]
+    estimate = data("external_force_estimate")[1] if "external_force_estimate" in flight.loggers else None
+    n = min(n, len(desired), len(attitude_error), len(thrusts), len(force),
+            len(estimate) if estimate is not None else n)
+    return FlightLog(t_s=t[:n], state=state[:n], desired=desired[:n],
+                     attitude_error=attitude_error[:n, 0], rotor_thrusts_N=thrusts[:n],
+                     external_force_W_N=force[:n],
+                     external_force_estimate_W_N=None if estimate is None else estimate[:n])
+
+
+def _progress_printer(total_s):
+    def show(t):
+        sys.stderr.write(f"\r  simulating: t = {t:6.1f} / {total_s:.1f} s")
+        sys.stderr.flush()
+    return show
+
+
+def simulate(scenario, plan, world, *, duration_s=None, controller_vehicle=None,
+             progress=None):
+    """Simulates one flight of `plan`; returns (FlightLog, Collision | None, info dict).
+
+    Args:
+      duration_s: simulated time (s); default flight_duration_s(scenario, plan).
+      progress: None, or a callable taking the simulated time, called about once per
+        simulated second.
+    """
+    flight = build_flight_diagram(scenario, plan, controller_vehicle=controller_vehicle)
+    x0 = initial_state(scenario, plan.start)
+    simulator = _make_simulator(flight, scenario, x0)
+    root_context = simulator.get_mutable_context()
+    monitor = CollisionMonitor(world=world, plant=flight.plant, root_context=root_context)
+    simulator.set_monitor(monitor)
+    t_final = duration_s if duration_s is not None else flight_duration_s(
+        scenario, plan.trajectory.end_time())
+
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    if progress is None:
+        simulator.AdvanceTo(t_final)
+    else:
+        t = 0.0
+        while t < t_final and monitor.collision is None:
+            t = min(t + 1.0, t_final)
+            simulator.AdvanceTo(t)
+            progress(root_context.get_time())
+    wall_time_s = time.perf_counter() - wall_start
+
+    log = _read_log(flight, root_context)
+    integrator = simulator.get_integrator()
+    info = {
+        "sim_duration_s": root_context.get_time(),
+        "planned_duration_s": t_final,
+        "wall_time_s": wall_time_s,
+        "realtime_factor": root_context.get_time() / wall_time_s if wall_time_s > 0 else math.inf,
+        "integrator": {
+            "name": scenario.simulation.integrator,
+            "target_accuracy": scenario.simulation.accuracy,
+            "max_step_s": scenario.simulation.max_step_s,
+            "steps": integrator.get_num_steps_taken(),
+            "derivative_evaluations": integrator.get_num_derivative_evaluations(),
+        },
+    }
+    return log, monitor.collision, info
+
+
+def _box_distance(points, lo, hi):
+    """Distance (m) from each point (N,3) to a box; negative depth inside it."""
+    outside = np.maximum(np.maximum(lo - points, points - hi), 0.0)
+    dist_out = np.linalg.norm(outside, axis=1)
+    depth_in = np.min(np.minimum(points - lo, hi - points), axis=1)
+    return np.where(dist_out > 0, dist_out, -np.maximum(depth_in, 0.0))
+
+
+def clearance_m(points, world) -> np.ndarray:
+    """Distance (m) from each point to the nearest true box, floor or bounds wall."""
+    points = np.asarray(points, dtype=float)
+    to_bounds = np.min(np.minimum(points - world.bounds_min, world.bounds_max - points), axis=1)
+    clearance = to_bounds
+    lo, hi = world.box_arrays()
+    for a, b in zip(lo, hi):
+        clearance = np.minimum(clearance, _box_distance(points, a, b))
+    return clearance
+
+
+# The force estimate counts as settled this long after a pulse edge: its 2% settling time.
+FORCE_ESTIMATE_SETTLED_FRACTION = 0.02
+
+
+def _force_estimate_errors_N(log, pulses, settling_s):
+    """Per pulse: max |f_ext_hat_W - f_ext_W| (N) from t_start + settling_s until t_end (None
+    without an estimate, or when the pulse is shorter than settling_s or was not reached)."""
+    if log.external_force_estimate_W_N is None:
+        return [None] * len(pulses)
+    gap = np.linalg.norm(log.external_force_estimate_W_N - log.external_force_W_N, axis=1)
+    errors = []
+    for pulse in pulses:
+        window = (log.t_s >= pulse.t_start_s + settling_s) & (log.t_s < pulse.t_end_s)
+        errors.append(float(gap[window].max()) if window.any() else None)
+    return errors
+
+
+def _pulse_metrics(log, pulses, threshold_m, t_end_run, estimate_errors_N=None):
+    estimate_errors_N = estimate_errors_N or [None] * len(pulses)
+    error = log.position_error_m
+    t = log.t_s
+    starts = sorted(p.t_start_s for p in pulses)
+    metrics = []
+    for pulse, estimate_error_N in zip(pulses, estimate_errors_N):
+        during = (t >= pulse.t_start_s) & (t <= pulse.t_end_s)
+        peak = float(error[during].max()) if during.any() else None
+        # Recovery: the first time after the pulse from which the error stays under the
+        # threshold until the next pulse starts (or the run ends).
+        next_start = min([s for s in starts if s >= pulse.t_end_s] + [t_end_run])
+        window = (t >= pulse.t_end_s) & (t <= next_start)
+        recovery_s = None
+        if window.any():
+            above = np.nonzero(error[window] >= threshold_m)[0]
+            times = t[window]
+            if len(above) == 0:
+                recovery_s = 0.0
+            elif above[-1] + 1 < len(times):
+                recovery_s = float(times[above[-1] + 1] - pulse.t_end_s)
+        metrics.append({"t_start_s": pulse.t_start_s, "t_end_s": pulse.t_end_s,
+                        "force_W_N": list(pulse.force_W_N), "peak_position_error_m": peak,
+                        "recovery_s": recovery_s, "force_estimate_error_N": estimate_error_N})
+    return metrics
+
+
+def flight_metrics(log: FlightLog, *, scenario, plan, world, collision, info) -> dict:
+    """The `flight` section of report.json, computed from the log."""
+    sim = scenario.simulation
+    error = log.position_error_m
+    after = log.t_s > sim.transient_s
+    goal = np.asarray(plan.goal, dtype=float)
+    final_error = float(np.linalg.norm(log.position_W_m[-1] - goal))
+    thrusts = log.rotor_thrusts_N
+    vehicle = scenario.vehicle
+    saturated = np.zeros(len(thrusts), dtype=bool)
+    if vehicle.rotor_thrust_min_N is not None:
+        saturated |= np.any(thrusts <= vehicle.rotor_thrust_min_N, axis=1)
+    if vehicle.rotor_thrust_max_N is not None:
+        saturated |= np.any(thrusts >= vehicle.rotor_thrust_max_N, axis=1)
+
+    def max_or_none(values):
+        return float(values.max()) if len(values) else None
+
+    settling_s = (scenario.force_estimator.settling_time_s(FORCE_ESTIMATE_SETTLED_FRACTION)
+                  if scenario.estimate_forces else None)
+    estimate_errors_N = _force_estimate_errors_N(log, scenario.forces, settling_s or 0.0)
+    known_errors_N = [e for e in estimate_errors_N if e is not None]
+
+    return {
+        **info,
+        "max_position_error_m": float(error.max()),
+        "transient_s": sim.transient_s,
+        "max_position_error_after_transient_m": max_or_none(error[after]),
+        "max_attitude_error": float(log.attitude_error.max()),
+        "max_attitude_error_after_transient": max_or_none(log.attitude_error[after]),
+        "final_position_error_m": final_error,
+        "reached_goal": bool(collision is None and final_error <= sim.goal_tolerance_m),
+        "collided": collision is not None,
+        "collision": None if collision is None else dataclasses.asdict(collision),
+        "min_clearance_m": float(clearance_m(log.position_W_m, world).min()),
+        "rotor_thrust_min_N": float(thrusts.min()),
+        "rotor_thrust_max_N": float(thrusts.max()),
+        "saturated_samples": int(saturated.sum()),
+        "estimate_forces": bool(scenario.estimate_forces),
+        # Max over the pulses of the estimate's error once settled (None without estimator).
+        "force_estimate_settling_s": settling_s,
+        "force_estimate_error_N": max(known_errors_N) if known_errors_N else None,
+        "pulses": _pulse_metrics(log, scenario.forces, sim.recovery_threshold_m,
+                                 float(log.t_s[-1]), estimate_errors_N),
+    }
+
+
+def clip_to_limits(log: FlightLog, vehicle) -> FlightLog:
+    """The log with rotor thrusts clipped as the plant applies them."""
+    return dataclasses.replace(log, rotor_thrusts_N=vehicle.clip_rotor_thrusts(log.rotor_thrusts_N))
+
+
+def fly(scenario, *, plan=None, world=None, duration_s=None, controller_vehicle=None,
+        progress=False) -> FlightResult:
+    """Plans (unless given a plan) and flies a scenario.
+
+    Args:
+      scenario: a Scenario.
+      plan: a precomputed Plan of the scenario's world (planned if None).
+      duration_s: overrides the simulated time (s).
+      controller_vehicle: the controller's model of the vehicle (default: the plant's).
+      progress: print the simulated time to stderr about once per simulated second.
+    """
+    world = world or load_world(scenario.world)
+    if plan is None:
+        plan = make_plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner)
+    t_final = duration_s if duration_s is not None else flight_duration_s(
+        scenario, plan.trajectory.end_time())
+    printer = _progress_printer(t_final) if progress else None
+    log, collision, info = simulate(scenario, plan, world, duration_s=t_final,
+                                    controller_vehicle=controller_vehicle, progress=printer)
+    if progress:
+        sys.stderr.write("\n")
+    log = clip_to_limits(log, scenario.vehicle)
+    metrics = flight_metrics(log, scenario=scenario, plan=plan, world=world,
+                             collision=collision, info=info)
+    return FlightResult(scenario=scenario, plan=plan, world=world, log=log, metrics=metrics,
+                        collision=collision)
+
+
+def _rounded(array, digits=6):
+    return np.round(np.asarray(array, dtype=float), digits).tolist()
+
+
+def report_dict(result: FlightResult) -> dict:
+    """The report.json content: plan, flight metrics, and samples at >= 50 Hz."""
+    log = result.log
+    period = float(np.median(np.diff(log.t_s))) if len(log.t_s) > 1 else 1.0
+    stride = max(1, int(math.floor((1.0 / REPORT_SAMPLE_RATE_HZ) / period + 1e-9)))
+    idx = slice(None, None, stride)
+    return {
+        "scenario": result.scenario.name,
+        "controller": result.scenario.controller,
+        "plan": plan_to_dict(result.plan),
+        "flight": result.metrics,
+        "samples": {
+            "t": _rounded(log.t_s[idx]),
+            "position": _rounded(log.position_W_m[idx]),
+            "desired_position": _rounded(log.desired_position_W_m[idx]),
+            "attitude_error": _rounded(log.attitude_error[idx], 8),
+            "rotor_thrusts": _rounded(log.rotor_thrusts_N[idx]),
+        },
+    }

@@ -1,0 +1,218 @@
+"""Scenario files: a world, the planner's settings, the vehicle, its controller, the
+disturbances and the simulation settings of one flight.
+
+A scenario is YAML loaded with `pydrake.common.yaml.yaml_load_typed` into `Scenario`; every key
+is optional and defaults to the study's values (Kim and Lee, "Planning and control of a
+quadrotor in 3-D among obstacles"): the vehicle, the gains, the initial perturbation. Unknown
+keys are errors that name the key path. Paths inside a scenario are relative to its file.
+"""
+
+import dataclasses
+import math
+import pathlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_quad.control.backstepping import BacksteppingGains
+from drake_quad.control.feedback_linearization import FeedbackLinearizationGains
+from drake_quad.control.force_estimator import ForceEstimatorConfig
+from drake_quad.control.se3 import Se3Gains
+from drake_quad.errors import ScenarioError
+from drake_quad.planning.planner import PlanConfig
+from drake_quad.simulation.forces import ForcePulse
+from drake_quad.vehicle import VehicleParams
+from drake_quad.yaml_io import load_typed_yaml
+
+# The study's disturbed run (its case 2): three pulses, world frame, newtons.
+SEED_FORCE_PULSES = (
+    ForcePulse(t_start_s=17.7, t_end_s=20.0, force_W_N=[0.0, 0.0, -6.0]),
+    ForcePulse(t_start_s=24.8, t_end_s=26.5, force_W_N=[3.0, 0.0, 3.0]),
+    ForcePulse(t_start_s=32.0, t_end_s=34.0, force_W_N=[-3.0, -1.5, 0.0]),
+)
+
+# pydrake's ResetIntegratorFromFlags names; all but runge_kutta2 (fixed step = max_step_s)
+# control their error to `accuracy`.
+INTEGRATORS = ("runge_kutta2", "runge_kutta3", "runge_kutta5", "bogacki_shampine3",
+               "radau3", "implicit_euler")
+ERROR_CONTROLLED_INTEGRATORS = INTEGRATORS[1:]
+
+
+@dataclass
+class InitialPerturbation:
+    """Offsets added to the planned start state (the study's initial disturbance)."""
+
+    # Position offset from the start (m, world frame).
+    position_m: list[float] = field(default_factory=lambda: [0.1, 0.05, 0.15])
+    # Initial velocity (m/s, world frame).
+    velocity_m_s: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.02])
+    # Z-X-Y Euler angles [phi, theta, psi] (rad).
+    euler_zxy_rad: list[float] = field(default_factory=lambda: [math.pi / 18] * 3)
+    # Body rates [p, q, r] (rad/s, body frame).
+    body_rates_rad_s: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class SimulationConfig:
+    """How the Simulator integrates and how long the run lasts."""
+
+    # Integrator name for pydrake's ResetIntegratorFromFlags (one of INTEGRATORS).
+    integrator: str = "runge_kutta3"
+    # Target accuracy of error-controlled integrators (relative, dimensionless).
+    accuracy: float = 1e-4
+    # Largest step the integrator may take (s).
+    max_step_s: float = 0.05
+    # Hover time after the trajectory ends (s).
+    hover_s: float = 5.0
+    # The run lasts at least this long after the last force pulse ends (s).
+    settle_after_last_pulse_s: float = 5.0
+    # Fixed total duration (s); overrides the two above when set.
+    duration_s: float | None = None
+    # Sample period of the logged signals (s). Each sample stops the integrator, so a finer
+    # period slows flights whose controller allows long steps.
+    log_period_s: float = 0.02
+    # Initial transient excluded from the "after transient" metrics (s).
+    transient_s: float = 5.0
+    # Distance to the goal that counts as reached at the end of the run (m).
+    goal_tolerance_m: float = 0.1
+    # Recovery threshold after a force pulse: position error back under this (m).
+    recovery_threshold_m: float = 0.02
+
+
+@dataclass
+class OutputConfig:
+    """What `drake-quad fly` writes besides report.json."""
+
+    # Write the Meshcat recording flight.html.
+    html: bool = True
+    # Write the PNG plots.
+    plots: bool = True
+
+
+@dataclass
+class Scenario:
+    """One flight: world, plan settings, vehicle, controller, disturbances, simulation."""
+
+    # World file (.yaml, .txt, .json), relative to the scenario file.
+    world: str = ""
+    # Start and goal positions (m, world frame); default to the world file's.
+    start: list[float] | None = None
+    goal: list[float] | None = None
+    # Grid, search, minimum-snap and time-allocation settings.
+    planner: PlanConfig = field(default_factory=PlanConfig)
+    # The vehicle (the plant's parameters; the controller uses the same unless mismatched).
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    # Controller name: se3, feedback_linearization or backstepping (drake_quad.control.registry).
+    controller: str = "se3"
+    # Gains of the SE(3) controller.
+    gains: Se3Gains = field(default_factory=Se3Gains)
+    # Estimate the external force (drake_quad.control.force_estimator) and subtract it in the SE(3)
+    # controller's F_des; controller se3 only.
+    estimate_forces: bool = False
+    # Gains of that estimator (used when estimate_forces is true).
+    force_estimator: ForceEstimatorConfig = field(default_factory=ForceEstimatorConfig)
+    # Gains of the feedback-linearizing controller (poles of the linearized error dynamics).
+    feedback_linearization_gains: FeedbackLinearizationGains = field(
+        default_factory=FeedbackLinearizationGains)
+    # Gains of the integral-backstepping controller.
+    backstepping_gains: BacksteppingGains = field(default_factory=BacksteppingGains)
+    # Desired yaw psi_d held along the flight (rad).
+    yaw_rad: float = 0.0
+    # Initial disturbance of the vehicle's state.
+    initial_perturbation: InitialPerturbation = field(default_factory=InitialPerturbation)
+    # Timed external force pulses (world frame).
+    forces: list[ForcePulse] = field(default_factory=list)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    outputs: OutputConfig = field(default_factory=OutputConfig)
+    # Name used in titles and summaries; defaults to the scenario file's stem.
+    name: str = ""
+
+    def validate(self, source="scenario"):
+        """Raises ScenarioError naming the first field whose value is out of range."""
+        def fail(message):
+            raise ScenarioError(f"{source}: {message}")
+
+        for key in ("start", "goal"):
+            value = getattr(self, key)
+            if value is not None and (len(value) != 3 or not np.all(np.isfinite(value))):
+                fail(f"'{key}' must be three finite numbers (m), got {value}")
+        p = self.initial_perturbation
+        for key in ("position_m", "velocity_m_s", "euler_zxy_rad", "body_rates_rad_s"):
+            if len(getattr(p, key)) != 3:
+                fail(f"'initial_perturbation.{key}' must have 3 entries, got {getattr(p, key)}")
+        if abs(p.euler_zxy_rad[0]) >= math.pi / 2:
+            fail("'initial_perturbation.euler_zxy_rad[0]' (roll) must lie in (-pi/2, pi/2), "
+                 f"got {p.euler_zxy_rad[0]}")
+        s = self.simulation
+        if s.integrator not in INTEGRATORS:
+            fail(f"'simulation.integrator' is {s.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
+        for key in ("accuracy", "max_step_s", "log_period_s"):
+            if not getattr(s, key) > 0:
+                fail(f"'simulation.{key}' must be > 0, got {getattr(s, key)}")
+        for key in ("hover_s", "settle_after_last_pulse_s", "transient_s", "goal_tolerance_m",
+                    "recovery_threshold_m"):
+            if not getattr(s, key) >= 0:
+                fail(f"'simulation.{key}' must be >= 0, got {getattr(s, key)}")
+        if s.duration_s is not None and not s.duration_s > 0:
+            fail(f"'simulation.duration_s' must be > 0, got {s.duration_s}")
+        from drake_quad.control.registry import CONTROLLERS
+        if self.controller not in CONTROLLERS:
+            fail(f"'controller' is {self.controller!r}; choose one of {', '.join(CONTROLLERS)}")
+        if self.estimate_forces and self.controller != "se3":
+            fail(f"'estimate_forces' is true, but the force estimate feeds only the se3 "
+                 f"controller, and 'controller' is {self.controller!r}")
+        try:
+            self.force_estimator.validate(where="force_estimator")
+        except ValueError as e:
+            fail(str(e))
+        for i, pulse in enumerate(self.forces):
+            try:
+                pulse.validate()
+            except ValueError as e:
+                fail(f"'forces[{i}]': {e}")
+        for label, obj in (("planner", self.planner), ("vehicle", self.vehicle), ("gains", self.gains),
+                           ("feedback_linearization_gains", self.feedback_linearization_gains),
+                           ("backstepping_gains", self.backstepping_gains)):
+            try:
+                obj.validate()
+            except ValueError as e:
+                fail(f"'{label}': {e}")
+
+
+def load_scenario(path) -> Scenario:
+    """Loads and validates a scenario file; `world` is resolved to an absolute path against
+    the scenario's folder.
+
+    Raises:
+      ScenarioError: naming the file and the key that is wrong (unknown key, bad value,
+        missing or unreadable world file).
+    """
+    path = pathlib.Path(path)
+    scenario = load_typed_yaml(path, Scenario, ScenarioError)
+    if not scenario.world:
+        raise ScenarioError(f"{path}: the key 'world' (a world file) is required")
+    world_path = (path.parent / scenario.world).resolve()
+    if not world_path.is_file():
+        raise ScenarioError(f"{path}: 'world' names {scenario.world!r}, but {world_path} "
+                            "does not exist")
+    scenario.world = str(world_path)
+    scenario.name = scenario.name or path.stem
+    scenario.validate(source=str(path))
+    return scenario
+
+
+def scenario_for_world(world_path, *, start=None, goal=None) -> Scenario:
+    """A scenario with the study's defaults for a bare world file."""
+    world_path = pathlib.Path(world_path)
+    scenario = Scenario(world=str(world_path.resolve()), name=world_path.stem,
+                        start=None if start is None else list(start),
+                        goal=None if goal is None else list(goal))
+    scenario.validate(source=str(world_path))
+    return scenario
+
+
+def with_overrides(scenario: Scenario, **changes) -> Scenario:
+    """A copy of `scenario` with top-level fields replaced (validated)."""
+    copy = dataclasses.replace(scenario, **changes)
+    copy.validate(source=scenario.name)
+    return copy

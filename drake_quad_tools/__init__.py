@@ -1,0 +1,10 @@
+"""Tools built on the drake_quad library: the `drake-quad` command line, benchmarks, reference
+solvers and studies. They import the library; the library never imports them.
+
+  cli.py                     the drake-quad command
+  bench.py                   drake-quad bench: every stage against its target
+  bench_planning.py, bench_control.py, bench_outputs.py   the benchmarks per stage
+  controller_timing.py       per-call and closed-loop timings of any controller
+  reference.py               slow reference solvers the tests compare against
+  study.py                   the controller study
+"""
