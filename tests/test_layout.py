@@ -1,0 +1,139 @@
+"""The package's shape: no import cycles (imports inside functions included), the library never
+imports drake_quad_tools, every lazily exported name resolves, and the bundled data ships.
+
+The import graph is read from the source with `ast`, so it sees every import statement,
+including those that run only when a function is called.
+"""
+
+import ast
+import importlib
+import pathlib
+
+import drake_quad
+from drake_quad import resources
+
+LIBRARY = "drake_quad"
+TOOLS = "drake_quad_tools"
+# Worlds and scenarios the README and the issues name; each must be bundled.
+EXPECTED_BUNDLED = ("seed_scene.yaml", "seed_scene.txt", "seed_case1.yaml", "seed_case2.yaml",
+                    "seed_case2_fast.yaml", "forest.yaml", "maze.yaml", "over_under.yaml",
+                    "city.yaml", "rotorpy_window.json")
+
+
+def _package_root(name: str) -> pathlib.Path:
+    return pathlib.Path(importlib.import_module(name).__file__).parent
+
+
+def _modules() -> dict[str, pathlib.Path]:
+    """{dotted module name: source file} of the library and the tools."""
+    modules = {}
+    for package in (LIBRARY, TOOLS):
+        root = _package_root(package)
+        for path in root.rglob("*.py"):
+            parts = list(path.relative_to(root.parent).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            modules[".".join(parts)] = path
+    return modules
+
+
+def _import_graph() -> dict[str, set[str]]:
+    modules = _modules()
+    graph = {name: set() for name in modules}
+    for name, path in modules.items():
+        is_package = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:  # relative import
+                    base = name.split(".")
+                    base = base[: len(base) - node.level + (1 if is_package else 0)]
+                    source = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    source = node.module or ""
+                # `from package import module` imports the module; otherwise the source module.
+                targets = [f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules else source
+                           for alias in node.names]
+            for target in targets:
+                # The deepest of our modules that the dotted name starts with.
+                while target and target not in modules:
+                    target = target.rpartition(".")[0]
+                if target and target != name:
+                    graph[name].add(target)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan 1972)."""
+    index, low, on_stack, stack, result = {}, {}, set(), [], []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                result.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return result
+
+
+def test_graph_sees_imports_inside_functions():
+    graph = _import_graph()
+    # drake_quad_tools.cli imports the flight module inside its command functions only.
+    assert "drake_quad.simulation.flight" in graph["drake_quad_tools.cli"]
+    assert len(graph) >= 30
+
+
+def test_no_import_cycles():
+    assert _cycles(_import_graph()) == []
+
+
+def test_cycle_finder_finds_a_planted_cycle():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert _cycles(graph) == [["a", "b", "c"]]
+
+
+def test_library_never_imports_the_tools():
+    offenders = {name: sorted(t for t in targets if t.split(".")[0] == TOOLS)
+                 for name, targets in _import_graph().items() if name.split(".")[0] == LIBRARY}
+    assert {name: t for name, t in offenders.items() if t} == {}
+
+
+def test_every_exported_name_resolves():
+    for name in drake_quad.__all__:
+        assert getattr(drake_quad, name) is not None, name
+
+
+def test_bundled_worlds_and_scenarios_ship_with_the_package():
+    files = resources.bundled_files()
+    assert set(EXPECTED_BUNDLED) <= set(files)
+    for name in EXPECTED_BUNDLED:
+        assert files[name].stat().st_size > 0
+        assert resources.bundled_path(name.rsplit(".", 1)[0]) is not None
+
+
+def test_resolve_input_prefers_an_existing_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert resources.resolve_input("seed_case2") == resources.bundled_path("seed_case2.yaml")
+    (tmp_path / "seed_case2.yaml").write_text("world: x\n")
+    assert resources.resolve_input("seed_case2.yaml") == pathlib.Path("seed_case2.yaml")
+    assert resources.resolve_input("no_such_world") == pathlib.Path("no_such_world")
