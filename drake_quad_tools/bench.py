@@ -66,12 +66,12 @@ def benchmark_flight(scenario_path, *, repeats=3):
     the_plan = plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner)
     duration = flight_duration_s(scenario, the_plan.trajectory.end_time())
     runs = [simulate(scenario, the_plan, world, duration_s=duration)[2] for _ in range(repeats)]
-    wall = float(np.median([r["wall_time_s"] for r in runs]))
+    wall = float(np.median([r.wall_time_s for r in runs]))
     cpp = benchmark_drake_cpp_hover(duration, accuracy=scenario.simulation.accuracy,
                                     max_step_s=scenario.simulation.max_step_s)
     return {"sim_duration_s": duration, "wall_time_s": wall, "realtime_factor": duration / wall,
-            "steps": runs[0]["integrator"]["steps"],
-            "derivative_evaluations": runs[0]["integrator"]["derivative_evaluations"],
+            "steps": runs[0].integrator.steps,
+            "derivative_evaluations": runs[0].integrator.derivative_evaluations,
             "drake_cpp_wall_time_s": cpp["wall_time_s"],
             "drake_cpp_realtime_factor": cpp["realtime_factor"],
             "slowdown_vs_drake_cpp": wall / cpp["wall_time_s"]}
@@ -99,8 +99,8 @@ def benchmark_outputs(scenario_path):
                     log=result.log, pulses=scenario.forces, out_dir=out)
         t3 = time.perf_counter()
         size = html.stat().st_size
-    return {"flight_wall_time_s": result.metrics["wall_time_s"],
-            "sim_duration_s": result.metrics["sim_duration_s"],
+    return {"flight_wall_time_s": result.metrics.wall_time_s,
+            "sim_duration_s": result.metrics.sim_duration_s,
             "record_html_s": t1 - t0, "plots_s": t3 - t2, "plots_import_s": t2 - t1,
             "html_bytes": size}
 

@@ -85,7 +85,8 @@ def cmd_fly(args):
     import dataclasses
 
     from drake_quad.outputs.files import write_json_atomic
-    from drake_quad.simulation.flight import fly, report_dict
+    from drake_quad.outputs.report import report_dict
+    from drake_quad.simulation.flight import fly
     from drake_quad.simulation.scenario import SEED_FORCE_PULSES
 
     scenario = load_input(args.input, start=args.start, goal=args.goal)
@@ -135,33 +136,33 @@ def cmd_fly(args):
 def _flight_summary(scenario, result):
     m = result.metrics
     controller = scenario.controller + (" + force estimator" if scenario.estimate_forces else "")
-    lines = [f"{scenario.name}: {controller} controller flew {m['sim_duration_s']:.1f} s "
-             f"in {m['wall_time_s']:.2f} s wall ({m['realtime_factor']:.0f}x real time)"]
-    after = m["max_position_error_after_transient_m"]
-    lines.append(f"  max position error {m['max_position_error_m']:.3f} m"
-                 + (f", after {m['transient_s']:.0f} s transient {after:.3g} m" if after is not None
+    lines = [f"{scenario.name}: {controller} controller flew {m.sim_duration_s:.1f} s "
+             f"in {m.wall_time_s:.2f} s wall ({m.realtime_factor:.0f}x real time)"]
+    after = m.max_position_error_after_transient_m
+    lines.append(f"  max position error {m.max_position_error_m:.3f} m"
+                 + (f", after {m.transient_s:.0f} s transient {after:.3g} m" if after is not None
                     else "")
-                 + f"; final error {m['final_position_error_m']:.3g} m; max Psi "
-                 f"{m['max_attitude_error']:.4f}")
-    for i, pulse in enumerate(m["pulses"]):
-        recovery, peak = pulse["recovery_s"], pulse["peak_position_error_m"]
-        head = (f"  pulse {i + 1} ({pulse['t_start_s']}-{pulse['t_end_s']} s, "
-                f"{pulse['force_W_N']} N): ")
+                 + f"; final error {m.final_position_error_m:.3g} m; max Psi "
+                 f"{m.max_attitude_error:.4f}")
+    for i, pulse in enumerate(m.pulses):
+        recovery, peak = pulse.recovery_s, pulse.peak_position_error_m
+        head = (f"  pulse {i + 1} ({pulse.t_start_s}-{pulse.t_end_s} s, "
+                f"{pulse.force_W_N} N): ")
         if peak is None:
             lines.append(head + "not reached (the run ended before it)")
             continue
         lines.append(head + f"peak error {peak:.3f} m, "
                      + ("no recovery under 2 cm" if recovery is None
                         else f"back under 2 cm {recovery:.2f} s after")
-                     + ("" if pulse.get("force_estimate_error_N") is None
-                        else f"; force estimate within {pulse['force_estimate_error_N']:.3f} N"))
+                     + ("" if pulse.force_estimate_error_N is None
+                        else f"; force estimate within {pulse.force_estimate_error_N:.3f} N"))
     if result.collision is not None:
         c = result.collision
         lines.append(f"  COLLISION with {c.obstacle} at t = {c.time_s:.3f} s, position "
                      f"({c.position_W_m[0]:.3f}, {c.position_W_m[1]:.3f}, {c.position_W_m[2]:.3f}) m")
     else:
-        lines.append(f"  no collision (min clearance {m['min_clearance_m']:.3f} m); "
-                     f"goal {'reached' if m['reached_goal'] else 'NOT reached'}")
+        lines.append(f"  no collision (min clearance {m.min_clearance_m:.3f} m); "
+                     f"goal {'reached' if m.reached_goal else 'NOT reached'}")
     return "\n".join(lines)
 
 

@@ -333,7 +333,7 @@ def run_task(task: FlightTask) -> dict:
     metrics, log = result.metrics, result.log
     after = log.t_s > scenario.simulation.transient_s
     thrust_magnitude_N = np.abs(log.rotor_thrusts_N)
-    final_error = float(metrics["final_position_error_m"])
+    final_error = metrics.final_position_error_m
     collision = result.collision
     success = collision is None and final_error <= task.goal_tolerance_m
     record.update(
@@ -343,14 +343,14 @@ def run_task(task: FlightTask) -> dict:
         final_position_error_m=final_error,
         reached_goal=bool(success),
         success=bool(success),
-        max_position_error_after_transient_m=metrics["max_position_error_after_transient_m"],
+        max_position_error_after_transient_m=metrics.max_position_error_after_transient_m,
         peak_rotor_thrust_N=float(thrust_magnitude_N.max()),
         peak_rotor_thrust_after_transient_N=(float(thrust_magnitude_N[after].max())
                                              if after.any() else None),
-        pulse_peak_error_m=[p["peak_position_error_m"] for p in metrics["pulses"]],
-        pulse_recovery_s=[p["recovery_s"] for p in metrics["pulses"]],
-        sim_duration_s=float(metrics["sim_duration_s"]),
-        wall_time_s=float(metrics["wall_time_s"]),
+        pulse_peak_error_m=[p.peak_position_error_m for p in metrics.pulses],
+        pulse_recovery_s=[p.recovery_s for p in metrics.pulses],
+        sim_duration_s=metrics.sim_duration_s,
+        wall_time_s=metrics.wall_time_s,
         task_wall_time_s=time.perf_counter() - task_start,
     )
     return record

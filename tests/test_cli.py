@@ -15,11 +15,20 @@ PLAN_KEYS = {"world", "start", "goal", "planner", "grid", "search", "pruned_path
              "trajectory"}
 TRAJECTORY_KEYS = {"waypoints", "segment_durations", "duration_s", "snap_cost", "total_cost",
                    "polynomial_order", "coefficients", "collision_free", "inserted_waypoints"}
-FLIGHT_KEYS = {"sim_duration_s", "wall_time_s", "realtime_factor", "integrator",
-               "max_position_error_m", "transient_s", "max_position_error_after_transient_m",
-               "max_attitude_error", "max_attitude_error_after_transient",
-               "final_position_error_m", "reached_goal", "collided", "min_clearance_m",
-               "rotor_thrust_min_N", "rotor_thrust_max_N", "saturated_samples"}
+# report.json's keys as of schema version 1 (before FlightMetrics); version 2 adds only
+# schema_version.
+REPORT_KEYS_V1 = {"scenario", "controller", "plan", "flight", "samples", "artifacts"}
+FLIGHT_KEYS_V1 = {"sim_duration_s", "planned_duration_s", "wall_time_s", "realtime_factor",
+                  "integrator", "max_position_error_m", "transient_s",
+                  "max_position_error_after_transient_m", "max_attitude_error",
+                  "max_attitude_error_after_transient", "final_position_error_m", "reached_goal",
+                  "collided", "collision", "min_clearance_m", "rotor_thrust_min_N",
+                  "rotor_thrust_max_N", "saturated_samples", "estimate_forces",
+                  "force_estimate_settling_s", "force_estimate_error_N", "pulses"}
+INTEGRATOR_KEYS_V1 = {"name", "target_accuracy", "max_step_s", "steps", "derivative_evaluations"}
+PULSE_KEYS_V1 = {"t_start_s", "t_end_s", "force_W_N", "peak_position_error_m", "recovery_s",
+                 "force_estimate_error_N"}
+SAMPLE_KEYS_V1 = {"t", "position", "desired_position", "attitude_error", "rotor_thrusts"}
 
 
 def test_plan_writes_plan_json(tmp_path, capsys):
@@ -65,11 +74,14 @@ def test_fly_writes_report(tmp_path):
     assert main(["fly", str(WORLDS / "seed_case2.yaml"), "--out", str(tmp_path),
                  "--duration", "3", "--no-html", "--no-plots"]) == 0
     report = json.loads((tmp_path / "report.json").read_text())
-    assert FLIGHT_KEYS <= set(report["flight"])
+    assert report["schema_version"] == 2
+    assert set(report) == REPORT_KEYS_V1 | {"schema_version"}
+    assert set(report["flight"]) == FLIGHT_KEYS_V1
+    assert set(report["flight"]["integrator"]) == INTEGRATOR_KEYS_V1
+    assert [set(p) for p in report["flight"]["pulses"]] == [PULSE_KEYS_V1] * 3
     assert PLAN_KEYS <= set(report["plan"])
     samples = report["samples"]
-    assert set(samples) >= {"t", "position", "desired_position", "attitude_error",
-                            "rotor_thrusts"}
+    assert set(samples) == SAMPLE_KEYS_V1
     assert report["flight"]["sim_duration_s"] == pytest.approx(3.0)
     # 50 Hz or finer.
     assert max(b - a for a, b in zip(samples["t"], samples["t"][1:])) <= 0.02 + 1e-9

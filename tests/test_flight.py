@@ -55,26 +55,26 @@ def test_seed_case1_meets_the_tracking_targets(seed_plan):
     world, plan = seed_plan
     result = fly(load_scenario(WORLDS / "seed_case1.yaml"), plan=plan, world=world)
     m = result.metrics
-    assert not m["collided"] and m["reached_goal"]
-    assert m["sim_duration_s"] == pytest.approx(plan.trajectory.end_time() + 5.0)
-    assert m["max_position_error_after_transient_m"] <= CASE1_MAX_ERROR_AFTER_TRANSIENT_M
-    assert m["max_attitude_error_after_transient"] <= CASE1_MAX_PSI_AFTER_TRANSIENT
-    assert m["final_position_error_m"] <= CASE1_FINAL_ERROR_M
+    assert not m.collided and m.reached_goal
+    assert m.sim_duration_s == pytest.approx(plan.trajectory.end_time() + 5.0)
+    assert m.max_position_error_after_transient_m <= CASE1_MAX_ERROR_AFTER_TRANSIENT_M
+    assert m.max_attitude_error_after_transient <= CASE1_MAX_PSI_AFTER_TRANSIENT
+    assert m.final_position_error_m <= CASE1_FINAL_ERROR_M
     # The run starts from the perturbation: the first error is the offset itself.
-    assert m["max_position_error_m"] >= np.linalg.norm([0.1, 0.05, 0.15]) - 1e-9
+    assert m.max_position_error_m >= np.linalg.norm([0.1, 0.05, 0.15]) - 1e-9
 
 
 def test_seed_case2_recovers_after_every_pulse(seed_plan):
     world, plan = seed_plan
     result = fly(load_scenario(WORLDS / "seed_case2.yaml"), plan=plan, world=world)
     m = result.metrics
-    assert not m["collided"]
-    assert len(m["pulses"]) == 3
-    for pulse in m["pulses"]:
+    assert not m.collided
+    assert len(m.pulses) == 3
+    for pulse in m.pulses:
         # A pulse moves the vehicle off its path by more than the recovery threshold...
-        assert pulse["peak_position_error_m"] > 0.02
+        assert pulse.peak_position_error_m > 0.02
         # ...and the error is back under 2 cm within 3 s after it ends.
-        assert pulse["recovery_s"] is not None and pulse["recovery_s"] <= CASE2_RECOVERY_S
+        assert pulse.recovery_s is not None and pulse.recovery_s <= CASE2_RECOVERY_S
     # The logged external force is the scenario's pulses.
     t, f = result.log.t_s, result.log.external_force_W_N
     inside = (t > 17.8) & (t < 19.9)
@@ -89,7 +89,11 @@ def test_seed_case2_fast_strikes_the_floor_and_reports_it():
     assert collision is not None and collision.obstacle == "floor"
     assert 17.7 < collision.time_s < 20.0  # during the first, downward pulse
     assert collision.position_W_m[2] <= 0.0
-    assert result.metrics["collided"] and not result.metrics["reached_goal"]
+    assert result.metrics.collided and not result.metrics.reached_goal
+    # report.json's collision entry (schema versions 1 and 2).
+    assert result.metrics.to_dict()["collision"] == {
+        "time_s": collision.time_s, "position_W_m": collision.position_W_m,
+        "obstacle": "floor"}
     assert result.log.t_s[-1] <= collision.time_s + 1e-9
 
 

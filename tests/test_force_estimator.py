@@ -284,15 +284,15 @@ def test_seed_case2_peak_error_per_pulse_is_a_fifth_of_the_plain_controller(seed
     plain = fly(scenario, plan=plan, world=world).metrics
     scenario.estimate_forces = True
     estimated = fly(scenario, plan=plan, world=world).metrics
-    assert not plain["collided"] and not estimated["collided"]
-    assert len(estimated["pulses"]) == 3
-    for before, after in zip(plain["pulses"], estimated["pulses"]):
-        assert after["peak_position_error_m"] <= CASE2_PEAK_RATIO * before["peak_position_error_m"], (
+    assert not plain.collided and not estimated.collided
+    assert len(estimated.pulses) == 3
+    for before, after in zip(plain.pulses, estimated.pulses):
+        assert after.peak_position_error_m <= CASE2_PEAK_RATIO * before.peak_position_error_m, (
             before, after)
         # Once settled, the estimate is within 2% of each pulse's force.
-        assert after["force_estimate_error_N"] <= (CONVERGENCE_FRACTION * np.linalg.norm(after["force_W_N"])
-                                                   + ESTIMATE_INTEGRATION_SLACK_N)
-    assert estimated["force_estimate_error_N"] is not None and plain["force_estimate_error_N"] is None
+        assert after.force_estimate_error_N <= (CONVERGENCE_FRACTION * np.linalg.norm(after.force_W_N)
+                                                + ESTIMATE_INTEGRATION_SLACK_N)
+    assert estimated.force_estimate_error_N is not None and plain.force_estimate_error_N is None
 
 
 def test_seed_case1_is_no_worse_with_the_estimator(seed_plan):
@@ -301,9 +301,9 @@ def test_seed_case1_is_no_worse_with_the_estimator(seed_plan):
     plain = fly(scenario, plan=plan, world=world)
     scenario.estimate_forces = True
     estimated = fly(scenario, plan=plan, world=world)
-    assert (estimated.metrics["max_position_error_after_transient_m"]
-            <= CASE1_DEGRADATION * plain.metrics["max_position_error_after_transient_m"])
-    assert estimated.metrics["reached_goal"] and not estimated.metrics["collided"]
+    assert (estimated.metrics.max_position_error_after_transient_m
+            <= CASE1_DEGRADATION * plain.metrics.max_position_error_after_transient_m)
+    assert estimated.metrics.reached_goal and not estimated.metrics.collided
     # No external force, and the residual starts at zero: the estimate stays (numerically) zero
     # through the initial perturbation's transient.
     assert np.abs(estimated.log.external_force_estimate_W_N).max() < 1e-3

@@ -1,4 +1,4 @@
-"""Build the flight Diagram, simulate it, and measure how well the vehicle tracked its plan.
+"""Build the flight Diagram and simulate it; drake_quad.simulation.metrics measures the run.
 
 The Diagram (see diagrams/diagram_graph.py for a picture):
 
@@ -33,26 +33,15 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Mu
 from drake_quad.control.force_estimator import ForceEstimator
 from drake_quad.control.registry import make_controller
 from drake_quad.errors import ScenarioError
+from drake_quad.planning.planner import Plan
 from drake_quad.planning.planner import plan as make_plan
-from drake_quad.planning.planner import plan_to_dict
-from drake_quad.planning.world import load_world
+from drake_quad.planning.world import World, load_world
 from drake_quad.simulation.forces import ExternalForceInjector
 from drake_quad.simulation.log import FlightLog
+from drake_quad.simulation.metrics import (Collision, FlightMetrics, IntegratorStats,
+                                           SimulationStats, flight_metrics)
 from drake_quad.simulation.plant import QuadrotorPlant
-from drake_quad.simulation.scenario import ERROR_CONTROLLED_INTEGRATORS
-
-# The report's `samples` are written at this rate or finer (Hz).
-REPORT_SAMPLE_RATE_HZ = 50.0
-
-
-@dataclass
-class Collision:
-    """Where and when the vehicle's centre of mass first hit something."""
-
-    time_s: float
-    position_W_m: list
-    obstacle: str  # a box name, "floor", or "bounds"
-
+from drake_quad.simulation.scenario import ERROR_CONTROLLED_INTEGRATORS, Scenario
 
 @dataclass
 class FlightDiagram:
@@ -68,11 +57,13 @@ class FlightDiagram:
 
 @dataclass
 class FlightResult:
-    scenario: object
-    plan: object
-    world: object
+    """One flight: what was flown, what was logged and what it measured."""
+
+    scenario: Scenario
+    plan: Plan
+    world: World
     log: FlightLog
-    metrics: dict
+    metrics: FlightMetrics
     collision: Collision | None
 
 
@@ -288,7 +279,7 @@ def _progress_printer(total_s):
 
 def simulate(scenario, plan, world, *, duration_s=None, controller_vehicle=None,
              progress=None):
-    """Simulates one flight of `plan`; returns (FlightLog, Collision | None, info dict).
+    """Simulates one flight of `plan`; returns (FlightLog, Collision | None, SimulationStats).
 
     Args:
       duration_s: simulated time (s); default flight_duration_s(scenario, plan).
@@ -318,130 +309,19 @@ def simulate(scenario, plan, world, *, duration_s=None, controller_vehicle=None,
 
     log = _read_log(flight, root_context)
     integrator = simulator.get_integrator()
-    info = {
-        "sim_duration_s": root_context.get_time(),
-        "planned_duration_s": t_final,
-        "wall_time_s": wall_time_s,
-        "realtime_factor": root_context.get_time() / wall_time_s if wall_time_s > 0 else math.inf,
-        "integrator": {
-            "name": scenario.simulation.integrator,
-            "target_accuracy": scenario.simulation.accuracy,
-            "max_step_s": scenario.simulation.max_step_s,
-            "steps": integrator.get_num_steps_taken(),
-            "derivative_evaluations": integrator.get_num_derivative_evaluations(),
-        },
-    }
-    return log, monitor.collision, info
-
-
-def _box_distance(points, lo, hi):
-    """Distance (m) from each point (N,3) to a box; negative depth inside it."""
-    outside = np.maximum(np.maximum(lo - points, points - hi), 0.0)
-    dist_out = np.linalg.norm(outside, axis=1)
-    depth_in = np.min(np.minimum(points - lo, hi - points), axis=1)
-    return np.where(dist_out > 0, dist_out, -np.maximum(depth_in, 0.0))
-
-
-def clearance_m(points, world) -> np.ndarray:
-    """Distance (m) from each point to the nearest true box, floor or bounds wall."""
-    points = np.asarray(points, dtype=float)
-    to_bounds = np.min(np.minimum(points - world.bounds_min, world.bounds_max - points), axis=1)
-    clearance = to_bounds
-    lo, hi = world.box_arrays()
-    for a, b in zip(lo, hi):
-        clearance = np.minimum(clearance, _box_distance(points, a, b))
-    return clearance
-
-
-# The force estimate counts as settled this long after a pulse edge: its 2% settling time.
-FORCE_ESTIMATE_SETTLED_FRACTION = 0.02
-
-
-def _force_estimate_errors_N(log, pulses, settling_s):
-    """Per pulse: max |f_ext_hat_W - f_ext_W| (N) from t_start + settling_s until t_end (None
-    without an estimate, or when the pulse is shorter than settling_s or was not reached)."""
-    if log.external_force_estimate_W_N is None:
-        return [None] * len(pulses)
-    gap = np.linalg.norm(log.external_force_estimate_W_N - log.external_force_W_N, axis=1)
-    errors = []
-    for pulse in pulses:
-        window = (log.t_s >= pulse.t_start_s + settling_s) & (log.t_s < pulse.t_end_s)
-        errors.append(float(gap[window].max()) if window.any() else None)
-    return errors
-
-
-def _pulse_metrics(log, pulses, threshold_m, t_end_run, estimate_errors_N=None):
-    estimate_errors_N = estimate_errors_N or [None] * len(pulses)
-    error = log.position_error_m
-    t = log.t_s
-    starts = sorted(p.t_start_s for p in pulses)
-    metrics = []
-    for pulse, estimate_error_N in zip(pulses, estimate_errors_N):
-        during = (t >= pulse.t_start_s) & (t <= pulse.t_end_s)
-        peak = float(error[during].max()) if during.any() else None
-        # Recovery: the first time after the pulse from which the error stays under the
-        # threshold until the next pulse starts (or the run ends).
-        next_start = min([s for s in starts if s >= pulse.t_end_s] + [t_end_run])
-        window = (t >= pulse.t_end_s) & (t <= next_start)
-        recovery_s = None
-        if window.any():
-            above = np.nonzero(error[window] >= threshold_m)[0]
-            times = t[window]
-            if len(above) == 0:
-                recovery_s = 0.0
-            elif above[-1] + 1 < len(times):
-                recovery_s = float(times[above[-1] + 1] - pulse.t_end_s)
-        metrics.append({"t_start_s": pulse.t_start_s, "t_end_s": pulse.t_end_s,
-                        "force_W_N": list(pulse.force_W_N), "peak_position_error_m": peak,
-                        "recovery_s": recovery_s, "force_estimate_error_N": estimate_error_N})
-    return metrics
-
-
-def flight_metrics(log: FlightLog, *, scenario, plan, world, collision, info) -> dict:
-    """The `flight` section of report.json, computed from the log."""
-    sim = scenario.simulation
-    error = log.position_error_m
-    after = log.t_s > sim.transient_s
-    goal = np.asarray(plan.goal, dtype=float)
-    final_error = float(np.linalg.norm(log.position_W_m[-1] - goal))
-    thrusts = log.rotor_thrusts_N
-    vehicle = scenario.vehicle
-    saturated = np.zeros(len(thrusts), dtype=bool)
-    if vehicle.rotor_thrust_min_N is not None:
-        saturated |= np.any(thrusts <= vehicle.rotor_thrust_min_N, axis=1)
-    if vehicle.rotor_thrust_max_N is not None:
-        saturated |= np.any(thrusts >= vehicle.rotor_thrust_max_N, axis=1)
-
-    def max_or_none(values):
-        return float(values.max()) if len(values) else None
-
-    settling_s = (scenario.force_estimator.settling_time_s(FORCE_ESTIMATE_SETTLED_FRACTION)
-                  if scenario.estimate_forces else None)
-    estimate_errors_N = _force_estimate_errors_N(log, scenario.forces, settling_s or 0.0)
-    known_errors_N = [e for e in estimate_errors_N if e is not None]
-
-    return {
-        **info,
-        "max_position_error_m": float(error.max()),
-        "transient_s": sim.transient_s,
-        "max_position_error_after_transient_m": max_or_none(error[after]),
-        "max_attitude_error": float(log.attitude_error.max()),
-        "max_attitude_error_after_transient": max_or_none(log.attitude_error[after]),
-        "final_position_error_m": final_error,
-        "reached_goal": bool(collision is None and final_error <= sim.goal_tolerance_m),
-        "collided": collision is not None,
-        "collision": None if collision is None else dataclasses.asdict(collision),
-        "min_clearance_m": float(clearance_m(log.position_W_m, world).min()),
-        "rotor_thrust_min_N": float(thrusts.min()),
-        "rotor_thrust_max_N": float(thrusts.max()),
-        "saturated_samples": int(saturated.sum()),
-        "estimate_forces": bool(scenario.estimate_forces),
-        # Max over the pulses of the estimate's error once settled (None without estimator).
-        "force_estimate_settling_s": settling_s,
-        "force_estimate_error_N": max(known_errors_N) if known_errors_N else None,
-        "pulses": _pulse_metrics(log, scenario.forces, sim.recovery_threshold_m,
-                                 float(log.t_s[-1]), estimate_errors_N),
-    }
+    sim_duration_s = root_context.get_time()
+    stats = SimulationStats(
+        sim_duration_s=sim_duration_s,
+        planned_duration_s=t_final,
+        wall_time_s=wall_time_s,
+        realtime_factor=sim_duration_s / wall_time_s if wall_time_s > 0 else math.inf,
+        integrator=IntegratorStats(
+            name=scenario.simulation.integrator,
+            target_accuracy=scenario.simulation.accuracy,
+            max_step_s=scenario.simulation.max_step_s,
+            steps=integrator.get_num_steps_taken(),
+            derivative_evaluations=integrator.get_num_derivative_evaluations()))
+    return log, monitor.collision, stats
 
 
 def clip_to_limits(log: FlightLog, vehicle) -> FlightLog:
@@ -466,37 +346,12 @@ def fly(scenario, *, plan=None, world=None, duration_s=None, controller_vehicle=
     t_final = duration_s if duration_s is not None else flight_duration_s(
         scenario, plan.trajectory.end_time())
     printer = _progress_printer(t_final) if progress else None
-    log, collision, info = simulate(scenario, plan, world, duration_s=t_final,
+    log, collision, stats = simulate(scenario, plan, world, duration_s=t_final,
                                     controller_vehicle=controller_vehicle, progress=printer)
     if progress:
         sys.stderr.write("\n")
     log = clip_to_limits(log, scenario.vehicle)
     metrics = flight_metrics(log, scenario=scenario, plan=plan, world=world,
-                             collision=collision, info=info)
+                             collision=collision, stats=stats)
     return FlightResult(scenario=scenario, plan=plan, world=world, log=log, metrics=metrics,
                         collision=collision)
-
-
-def _rounded(array, digits=6):
-    return np.round(np.asarray(array, dtype=float), digits).tolist()
-
-
-def report_dict(result: FlightResult) -> dict:
-    """The report.json content: plan, flight metrics, and samples at >= 50 Hz."""
-    log = result.log
-    period = float(np.median(np.diff(log.t_s))) if len(log.t_s) > 1 else 1.0
-    stride = max(1, int(math.floor((1.0 / REPORT_SAMPLE_RATE_HZ) / period + 1e-9)))
-    idx = slice(None, None, stride)
-    return {
-        "scenario": result.scenario.name,
-        "controller": result.scenario.controller,
-        "plan": plan_to_dict(result.plan),
-        "flight": result.metrics,
-        "samples": {
-            "t": _rounded(log.t_s[idx]),
-            "position": _rounded(log.position_W_m[idx]),
-            "desired_position": _rounded(log.desired_position_W_m[idx]),
-            "attitude_error": _rounded(log.attitude_error[idx], 8),
-            "rotor_thrusts": _rounded(log.rotor_thrusts_N[idx]),
-        },
-    }
