@@ -1,7 +1,7 @@
 """Cost of a controller LeafSystem on this machine: per-call timings and a closed-loop hover.
 
-Every controller has input ports `state` (12) and `desired` (18) and outputs `rotor_thrusts`
-and `attitude_error` (drake_quad.control.registry), so one set of measurements serves them all.
+Every controller fulfils the Controller contract (drake_quad.control.base) and flies in the one
+closed loop of drake_quad.simulation.closed_loop, so one set of measurements serves them all.
 Timings are wall-clock (time.perf_counter) and belong in benchmarks, never in tests.
 """
 
@@ -106,21 +106,14 @@ def time_closed_loop_hover(controller, vehicle, *, sim_duration_s: float = 10.0,
     """
     from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
 
-    from drake_quad.simulation.plant import QuadrotorPlant
+    from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
     from drake_quad.simulation.scenario import InitialPerturbation
 
     builder = DiagramBuilder()
-    plant = builder.AddSystem(QuadrotorPlant(params=vehicle))
-    builder.AddSystem(controller)
     hover_point = [0.0, 0.0, 2.0]
-    reference = builder.AddSystem(ConstantVectorSource(hover_point + [0.0] * (DESIRED_SIZE - 3)))
-    no_force = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))
-    builder.Connect(no_force.get_output_port(), plant.get_external_force_input_port())
-    builder.Connect(reference.get_output_port(), controller.get_desired_input_port())
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
+    plant = add_closed_loop(builder=builder, plant_vehicle=vehicle, controller=controller,
+                            desired=add_reference(builder=builder, hover_point_W_m=hover_point)).plant
     diagram = builder.Build()
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()

@@ -13,12 +13,12 @@ import numpy as np
 from pydrake.polynomial import Polynomial
 from pydrake.systems.analysis import ResetIntegratorFromFlags, RungeKutta3Integrator, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_quad.planning.planner import plan
 from drake_quad.planning.world import load_world
-from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
 from drake_quad.simulation.scenario import load_scenario
 
 # The study's initial perturbation (Result section): position offset (m), velocity (m/s) and
@@ -91,27 +91,17 @@ def simulate(controller, vehicle, x0, t_final, *, accuracy, hover_point=None, ho
         psi (N, 1); and controller_state, the controller's continuous state at t_final.
     """
     builder = DiagramBuilder()
-    plant = builder.AddSystem(QuadrotorPlant(params=vehicle))
-    builder.AddSystem(controller)
     if trajectory is None:
-        desired = np.zeros(18)
-        desired[0:3] = hover_point
-        desired[15] = hover_yaw
-        reference = builder.AddSystem(ConstantVectorSource(desired))
+        reference = add_reference(builder=builder, hover_point_W_m=hover_point, yaw_rad=hover_yaw)
     else:
-        source = builder.AddSystem(TrajectorySource(trajectory, output_derivative_order=4))
-        yaw = builder.AddSystem(ConstantVectorSource([trajectory_yaw, 0.0, 0.0]))
-        reference = builder.AddSystem(Multiplexer([15, 3]))
-        builder.Connect(source.get_output_port(), reference.get_input_port(0))
-        builder.Connect(yaw.get_output_port(), reference.get_input_port(1))
+        reference = add_reference(builder=builder, position_trajectory=trajectory, yaw_rad=trajectory_yaw)
     force = builder.AddSystem(ConstantVectorSource(np.asarray(external_force_W_N, dtype=float)))
-    builder.Connect(force.get_output_port(), plant.get_external_force_input_port())
-    builder.Connect(reference.get_output_port(), controller.get_desired_input_port())
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
+    loop = add_closed_loop(builder=builder, plant_vehicle=vehicle, controller=controller, desired=reference,
+                           external_force=force.get_output_port())
+    plant = loop.plant
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(), builder, LOG_PERIOD_S),
-        "desired": LogVectorOutput(reference.get_output_port(), builder, LOG_PERIOD_S),
+        "desired": LogVectorOutput(reference, builder, LOG_PERIOD_S),
         "thrusts": LogVectorOutput(controller.get_rotor_thrusts_output_port(), builder, LOG_PERIOD_S),
         "psi": LogVectorOutput(controller.get_attitude_error_output_port(), builder, LOG_PERIOD_S),
     }

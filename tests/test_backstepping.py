@@ -13,10 +13,7 @@ import pytest
 import scipy.linalg
 from closed_loop import (
     SEED_EULER_RAD,
-    fly_seed_case1,
-    min_clearance_m,
     numpy_attitude_error,
-    reference_trajectory,
     seed_initial_state,
     simulate,
 )
@@ -39,21 +36,11 @@ HOVER_FINAL_PSI_TOL = 1e-5
 LINEAR_DURATION_S = 6.0
 LINEAR_POSITION_TOL_M = 1e-8
 LINEAR_YAW_TOL_RAD = 1e-8
-# Tracking a hand-made degree-9 trajectory: started on it (the attitude loop's references
-# are exact), measured ~1e-8 m; from the seed's perturbation, after 5 s.
-TRACKING_EXACT_TOL_M = 1e-6
-TRACKING_PERTURBED_AFTER_S = 5.0
-TRACKING_PERTURBED_TOL_M = 5e-3
 # Plant 20% heavier than the model and a constant external force, hover for 15 s: the
 # integrals remove the offset (slowest pole -1.3/s).
 MISMATCH_DURATION_S = 15.0
 MISMATCH_FORCE_W_N = np.array([1.0, -0.5, -2.0])
 MISMATCH_FINAL_TOL_M = 1e-3
-# Seed case 1 (worlds/seed_case1.yaml, its planned trajectory and initial perturbation): the
-# flight targets, max position error after 5 s and final error, and no contact with the true boxes.
-SEED_TRANSIENT_S = 5.0
-SEED_MAX_ERROR_AFTER_TRANSIENT_M = 0.02
-SEED_FINAL_ERROR_M = 0.01
 # numpy attitude error vs the controller's output.
 PSI_TOL = 1e-12
 
@@ -129,27 +116,6 @@ def test_closed_loop_errors_obey_the_paper_error_dynamics():
     np.testing.assert_allclose(psi_d - log["state"][:, 8], yaw_truth, rtol=0.0, atol=LINEAR_YAW_TOL_RAD)
 
 
-@pytest.mark.parametrize("perturbed", [False, True], ids=["on_reference", "seed_perturbation"])
-def test_tracks_a_smooth_trajectory(perturbed):
-    vehicle = VehicleParams()
-    trajectory, start = reference_trajectory()
-    yaw = 0.3
-    if perturbed:
-        x0 = seed_initial_state(start)
-    else:
-        x0 = np.zeros(12)
-        x0[0:3] = start
-        x0[8] = yaw
-    log = simulate(BacksteppingController(vehicle=vehicle), vehicle, x0, trajectory.end_time(),
-                   trajectory=trajectory, trajectory_yaw=yaw, accuracy=ACCURACY_HOVER)
-    error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
-    if perturbed:
-        assert error[log["t"] >= TRACKING_PERTURBED_AFTER_S].max() < TRACKING_PERTURBED_TOL_M
-    else:
-        assert error.max() < TRACKING_EXACT_TOL_M, error.max()
-    np.testing.assert_allclose(log["desired"][-1, 0:3], trajectory.value(log["t"][-1]).ravel(), atol=1e-12)
-
-
 def test_attitude_error_output_matches_numpy():
     # With chi = 0 and v = v_d, the law gives e2 = c1 e1 and a_cmd = a_d + (1 + lambda + c1 c2) e1
     # per channel (e1 = p_d - p); R_des has z_B,des along a_cmd + g e3 and yaw psi_d.
@@ -183,11 +149,3 @@ def test_integral_action_removes_mass_mismatch_and_constant_force_offsets():
     assert np.linalg.norm(log["state"][-1, 0:3] - hover_point) < MISMATCH_FINAL_TOL_M
     # The offset was there to remove: the vehicle sagged by centimetres first.
     assert np.abs(log["state"][:, 0:3] - hover_point).max() > 100 * MISMATCH_FINAL_TOL_M
-
-
-def test_flies_seed_case1_without_collision():
-    log, world = fly_seed_case1(lambda vehicle: BacksteppingController(vehicle=vehicle))
-    error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
-    assert error[log["t"] > SEED_TRANSIENT_S].max() < SEED_MAX_ERROR_AFTER_TRANSIENT_M
-    assert error[-1] < SEED_FINAL_ERROR_M
-    assert min_clearance_m(log["state"][:, 0:3], world) > 0.0

@@ -11,10 +11,7 @@ import numpy as np
 import pytest
 from closed_loop import (
     SEED_EULER_RAD,
-    fly_seed_case1,
-    min_clearance_m,
     numpy_attitude_error,
-    reference_trajectory,
     seed_initial_state,
     simulate,
 )
@@ -42,22 +39,12 @@ HOVER_FINAL_THRUST_TOL_N = 1e-4
 LINEAR_DURATION_S = 6.0
 LINEAR_POSITION_TOL_M = 1e-8
 LINEAR_YAW_TOL_RAD = 1e-8
-# Tracking a hand-made degree-9 trajectory: started on it, the linearized loop stays on it
-# (measured ~1e-8 m); started from the seed's perturbation, the error decays by 5 s after the start.
-TRACKING_EXACT_TOL_M = 1e-6
-TRACKING_PERTURBED_AFTER_S = 5.0
-TRACKING_PERTURBED_TOL_M = 5e-3
 # Mass mismatch (plant 20% heavier than the model), hover for 15 s: the plain law's steady
 # offset against its closed form -k2/k0 (m_plant/m_model - 1) g, and the integral law's error.
 MISMATCH_DURATION_S = 15.0
 MISMATCH_OFFSET_TOL_M = 1e-3
 MISMATCH_INTEGRAL_TOL_M = 1e-3
 INTEGRAL_POLE_PER_S = -1.5
-# Seed case 1 (worlds/seed_case1.yaml, its planned trajectory and initial perturbation): the
-# flight targets, max position error after 5 s and final error, and no contact with the true boxes.
-SEED_TRANSIENT_S = 5.0
-SEED_MAX_ERROR_AFTER_TRANSIENT_M = 0.02
-SEED_FINAL_ERROR_M = 0.01
 # numpy attitude error vs the controller's output.
 PSI_TOL = 1e-12
 
@@ -154,28 +141,6 @@ def test_closed_loop_error_obeys_the_designed_linear_dynamics(integral_pole):
     np.testing.assert_allclose(log["state"][:, 8] - psi_d, yaw_truth, rtol=0.0, atol=LINEAR_YAW_TOL_RAD)
 
 
-@pytest.mark.parametrize("perturbed", [False, True], ids=["on_reference", "seed_perturbation"])
-def test_tracks_a_smooth_trajectory(perturbed):
-    vehicle = VehicleParams()
-    trajectory, start = reference_trajectory()
-    yaw = 0.3
-    if perturbed:
-        x0 = seed_initial_state(start)
-    else:
-        x0 = np.zeros(12)
-        x0[0:3] = start
-        x0[8] = yaw
-    log = simulate(FeedbackLinearizationController(vehicle=vehicle), vehicle, x0, trajectory.end_time(),
-                   trajectory=trajectory, trajectory_yaw=yaw, accuracy=ACCURACY_HOVER)
-    error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
-    if perturbed:
-        assert error[log["t"] >= TRACKING_PERTURBED_AFTER_S].max() < TRACKING_PERTURBED_TOL_M
-    else:
-        assert error.max() < TRACKING_EXACT_TOL_M, error.max()
-    # The reference fed to the controller is the polynomial itself (sanity of the diagram).
-    np.testing.assert_allclose(log["desired"][-1, 0:3], trajectory.value(log["t"][-1]).ravel(), atol=1e-12)
-
-
 def test_attitude_error_output_matches_numpy():
     vehicle = VehicleParams()
     controller = FeedbackLinearizationController(vehicle=vehicle)
@@ -220,11 +185,3 @@ def test_mass_mismatch_offset_and_its_removal_by_integral_action():
     log = simulate(FeedbackLinearizationController(vehicle=model, gains=integral), heavier, x0,
                    MISMATCH_DURATION_S, hover_point=hover_point, accuracy=ACCURACY_HOVER)
     assert np.linalg.norm(log["state"][-1, 0:3] - hover_point) < MISMATCH_INTEGRAL_TOL_M
-
-
-def test_flies_seed_case1_without_collision():
-    log, world = fly_seed_case1(lambda vehicle: FeedbackLinearizationController(vehicle=vehicle))
-    error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
-    assert error[log["t"] > SEED_TRANSIENT_S].max() < SEED_MAX_ERROR_AFTER_TRANSIENT_M
-    assert error[-1] < SEED_FINAL_ERROR_M
-    assert min_clearance_m(log["state"][:, 0:3], world) > 0.0

@@ -18,6 +18,7 @@ from drake_quad.control.se3 import Se3Controller
 from drake_quad.errors import ScenarioError
 from drake_quad.planning.planner import plan as make_plan
 from drake_quad.planning.world import load_world
+from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
 from drake_quad.simulation.flight import build_flight_diagram, fly
 from drake_quad.simulation.forces import ExternalForceInjector, ForcePulse
 from drake_quad.simulation.plant import QuadrotorPlant
@@ -121,12 +122,11 @@ def test_open_loop_error_dynamics_match_the_designed_response():
 def _pushed_hover(config):
     vehicle = VehicleParams()
     builder = DiagramBuilder()
-    plant = QuadrotorPlant.AddToBuilder(builder=builder, params=vehicle)
-    controller = Se3Controller.AddToBuilder(builder=builder, vehicle=vehicle, plant=plant)
+    loop = add_closed_loop(builder=builder, plant_vehicle=vehicle, controller=Se3Controller(vehicle=vehicle),
+                           desired=add_reference(builder=builder, hover_point_W_m=HOVER_W_M))
+    plant, controller = loop.plant, loop.controller
     estimator = ForceEstimator.AddToBuilder(builder=builder, vehicle=vehicle, config=config,
                                             plant=plant, controller=controller)
-    reference = builder.AddSystem(ConstantVectorSource(np.concatenate([HOVER_W_M, np.zeros(15)])))
-    builder.Connect(reference.get_output_port(), controller.get_desired_input_port())
     push = ForcePulse(t_start_s=PUSH_START_S, t_end_s=100.0, force_W_N=PUSH_W_N.tolist())
     ExternalForceInjector.AddToBuilder(builder=builder, pulses=[push], plant=plant)
     estimate_log = LogVectorOutput(estimator.get_external_force_estimate_output_port(), builder, 0.01)

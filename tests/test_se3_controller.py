@@ -9,7 +9,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.polynomial import Polynomial
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_quad.control.se3 import (
@@ -19,7 +19,7 @@ from drake_quad.control.se3 import (
     desired_attitude_and_derivatives,
 )
 from drake_quad.rotations import euler_zxy_from_rotation
-from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
 from drake_quad.vehicle import VehicleParams, mixer_matrix
 
 # Finite-difference check: the largest entry-wise gap between the analytic Rdot_des / Rddot_des and
@@ -77,27 +77,19 @@ def rest_to_rest_trajectory(start, end, duration_s: float) -> PiecewisePolynomia
 
 def build_closed_loop(*, vehicle, position_trajectory, yaw_trajectory, log_period_s=0.01,
                       external_force_W_N=(0.0, 0.0, 0.0), force_estimate_W_N=None):
-    """QuadrotorPlant + Se3Controller fed by TrajectorySources (position through snap, yaw through
-    its second derivative) joined by Multiplexer([15, 3]); a constant external force on the plant
+    """QuadrotorPlant + Se3Controller (simulation.closed_loop) fed by TrajectorySources (position
+    through snap, yaw through its second derivative); a constant external force on the plant
     and, when given, a constant force estimate into the controller. Returns (diagram, parts)."""
     builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("plant", QuadrotorPlant(params=vehicle))
-    controller = builder.AddNamedSystem("controller", Se3Controller(vehicle=vehicle))
-    position_source = builder.AddNamedSystem(
-        "position_source", TrajectorySource(position_trajectory, output_derivative_order=4)
-    )
-    yaw_source = builder.AddNamedSystem("yaw_source", TrajectorySource(yaw_trajectory, output_derivative_order=2))
-    mux = builder.AddNamedSystem("desired_mux", Multiplexer([15, 3]))
+    desired = add_reference(builder=builder, position_trajectory=position_trajectory, yaw_trajectory=yaw_trajectory)
     no_force = builder.AddNamedSystem("external_force", ConstantVectorSource(np.asarray(external_force_W_N, dtype=float)))
+    loop = add_closed_loop(builder=builder, plant_vehicle=vehicle, controller=Se3Controller(vehicle=vehicle),
+                           desired=desired, external_force=no_force.get_output_port())
+    plant, controller = loop.plant, loop.controller
+    mux = builder.GetSubsystemByName("desired")
     if force_estimate_W_N is not None:
         estimate = builder.AddNamedSystem("force_estimate", ConstantVectorSource(np.asarray(force_estimate_W_N, dtype=float)))
         builder.Connect(estimate.get_output_port(), controller.get_external_force_estimate_input_port())
-    builder.Connect(position_source.get_output_port(), mux.get_input_port(0))
-    builder.Connect(yaw_source.get_output_port(), mux.get_input_port(1))
-    builder.Connect(mux.get_output_port(), controller.get_desired_input_port())
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
-    builder.Connect(no_force.get_output_port(), plant.get_external_force_input_port())
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, log_period_s)
     psi_log = LogVectorOutput(controller.get_attitude_error_output_port(), builder, log_period_s)
     diagram = builder.Build()

@@ -53,17 +53,18 @@ Angles are Z-X-Y (drake_quad.rotations), the paper's are Z-Y-X; the yaw error is
 [-pi, pi). The hot path uses plain float arithmetic (no numpy on 3-vectors).
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, ValueProducer
 
-from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.control.base import Controller
 from drake_quad.errors import ControllerSingularityError, EulerSingularityError
 from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
-from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix
 
 # |cos(phi)| below which the Euler-rate map counts as singular (as in plant.py).
 _EULER_SINGULARITY_COS = 1e-6
@@ -296,7 +297,7 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     return u1, (M_x, M_y, M_z), chi_dot, (Fx, Fy, Fz)
 
 
-class BacksteppingController(LeafSystem):
+class BacksteppingController(Controller):
     """Integral backstepping (Bouabdallah and Siegwart 2007, IROS), see the module docstring.
 
     .. pydrake_system::
@@ -309,24 +310,21 @@ class BacksteppingController(LeafSystem):
         - rotor_thrusts
         - attitude_error
 
-    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
-    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
-    rotor_thrusts (4, N): inverse mixer of [u1, M_B]; unsaturated.
+    state, desired, rotor_thrusts: the Controller contract (drake_quad.control.base);
+      rotor_thrusts is the inverse mixer of [u1, M_B], unsaturated.
     attitude_error (1): Psi = 1/2 tr(I - R_des^T R), z_B,des = F/|F|, yaw psi_d.
     Continuous state (6): integrals of the tracking errors [x, y, z (m s), phi, theta, psi (rad s)].
     """
 
     def __init__(self, *, vehicle: VehicleParams, gains: BacksteppingGains | None = None):
-        super().__init__()
+        super().__init__(vehicle=vehicle)
         gains = BacksteppingGains() if gains is None else gains
-        self._constants = _law_constants(vehicle, gains)
-        self._vehicle = vehicle
-        self._gains = gains
-        inverse_mixer = np.asarray(inverse_mixer_matrix(vehicle), dtype=float)
+        self._constants = _law_constants(self._vehicle, gains)
+        # A private copy: later edits to the caller's object do not change this controller.
+        self._gains = dataclasses.replace(gains)
+        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
         self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
 
-        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
-        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
         self.DeclareContinuousState(INTEGRAL_STATE_SIZE)
         # One evaluation of the law feeds both outputs and the integral derivatives:
         # (rotor thrusts (4 floats), thrust vector F (3 floats, N, W), chi_dot (6 floats)).
@@ -337,34 +335,13 @@ class BacksteppingController(LeafSystem):
             value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make(((0.0,) * 4, (0.0,) * 3, (0.0,) * 6)), calc=self._CalcLaw
             ),
-            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(), self.xc_ticket()},
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xc_ticket()},
         )
-        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
-            "rotor_thrusts", 4, self.CalcRotorThrusts, prerequisites_of_calc={self._law_cache.ticket()}
-        )
-        self._attitude_error_port = self.DeclareVectorOutputPort(
-            "attitude_error", 1, self.CalcAttitudeError, prerequisites_of_calc={self._law_cache.ticket()}
-        )
-
-    @property
-    def vehicle(self) -> VehicleParams:
-        return self._vehicle
 
     @property
     def gains(self) -> BacksteppingGains:
-        return self._gains
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_desired_input_port(self):
-        return self._desired_port
-
-    def get_rotor_thrusts_output_port(self):
-        return self._rotor_thrusts_port
-
-    def get_attitude_error_output_port(self):
-        return self._attitude_error_port
+        """A copy of the gains."""
+        return dataclasses.replace(self._gains)
 
     def set_integral_state(self, context, chi) -> None:
         """Sets the 6 error integrals [x, y, z (m s), phi, theta, psi (rad s)] in this system's context."""

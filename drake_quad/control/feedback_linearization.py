@@ -75,17 +75,18 @@ Frames: W world (z up), B body; p_WB, v_WB in W; w_WB_B in B; R_WB from Z-X-Y Eu
 (drake_quad.rotations). The hot path uses plain float arithmetic (no numpy on 3-vectors).
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, ValueProducer
 
-from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.control.base import Controller
 from drake_quad.errors import EulerSingularityError
 from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
-from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix
 
 # |cos(phi)| or |cos(theta)| below which the yaw channel (4) counts as singular.
 _EULER_SINGULARITY_COS = 1e-6
@@ -249,7 +250,7 @@ def _feedback_linearization_terms(state, desired, controller_state, m, g, I_xx, 
     return u1, (M_x, M_y, M_z), u1_ddot
 
 
-class FeedbackLinearizationController(LeafSystem):
+class FeedbackLinearizationController(Controller):
     """Exact feedback linearization by dynamic extension (Mistler, Benallegue, M'Sirdi 2001).
 
     See the module docstring for the law, its singularities and the attitude-error definition.
@@ -264,27 +265,25 @@ class FeedbackLinearizationController(LeafSystem):
         - rotor_thrusts
         - attitude_error
 
-    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
-    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
-    rotor_thrusts (4, N): inverse mixer of [u1 (thrust state), M_B]; unsaturated.
+    state, desired, rotor_thrusts: the Controller contract (drake_quad.control.base);
+      rotor_thrusts is the inverse mixer of [u1 (thrust state), M_B], unsaturated.
     attitude_error (1): Psi = 1/2 tr(I - R_des^T R), R_des the reference's flat attitude.
     Continuous state (2): [u1 (N), u1_dot (N/s)], default [m g, 0]; with integral action (5)
     followed by chi = [chi_x, chi_y, chi_z] (m s), default 0.
     """
 
     def __init__(self, *, vehicle: VehicleParams, gains: FeedbackLinearizationGains | None = None):
-        super().__init__()
+        super().__init__(vehicle=vehicle)
         gains = FeedbackLinearizationGains() if gains is None else gains
-        self._constants = _law_constants(vehicle, gains)
-        self._vehicle = vehicle
-        self._gains = gains
-        self._g = float(vehicle.gravity_m_s2)
-        inverse_mixer = np.asarray(inverse_mixer_matrix(vehicle), dtype=float)
+        self._constants = _law_constants(self._vehicle, gains)
+        # A private copy: later edits to the caller's object do not change this controller.
+        self._gains = dataclasses.replace(gains, position_poles_per_s=list(gains.position_poles_per_s),
+                                          yaw_poles_per_s=list(gains.yaw_poles_per_s))
+        self._g = float(self._vehicle.gravity_m_s2)
+        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
         self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
 
-        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
-        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
-        hover_thrust_N = float(vehicle.mass_kg) * float(vehicle.gravity_m_s2)
+        hover_thrust_N = float(self._vehicle.mass_kg) * self._g
         self._has_integral = gains.position_integral_pole_per_s is not None
         initial_state = [hover_thrust_N, 0.0] + ([0.0, 0.0, 0.0] if self._has_integral else [])
         self.DeclareContinuousState(BasicVector(initial_state))
@@ -296,35 +295,14 @@ class FeedbackLinearizationController(LeafSystem):
                 allocate=lambda: AbstractValue.Make(((0.0, 0.0, 0.0, 0.0), (0.0,) * len(initial_state))),
                 calc=self._CalcLaw,
             ),
-            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(), self.xc_ticket()},
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xc_ticket()},
         )
-        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
-            "rotor_thrusts", 4, self.CalcRotorThrusts, prerequisites_of_calc={self._law_cache.ticket()}
-        )
-        self._attitude_error_port = self.DeclareVectorOutputPort(
-            "attitude_error", 1, self.CalcAttitudeError,
-            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket()},
-        )
-
-    @property
-    def vehicle(self) -> VehicleParams:
-        return self._vehicle
 
     @property
     def gains(self) -> FeedbackLinearizationGains:
-        return self._gains
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_desired_input_port(self):
-        return self._desired_port
-
-    def get_rotor_thrusts_output_port(self):
-        return self._rotor_thrusts_port
-
-    def get_attitude_error_output_port(self):
-        return self._attitude_error_port
+        """A copy of the gains."""
+        return dataclasses.replace(self._gains, position_poles_per_s=list(self._gains.position_poles_per_s),
+                                   yaw_poles_per_s=list(self._gains.yaw_poles_per_s))
 
     def set_thrust_state(self, context, *, thrust_N: float, thrust_rate_N_per_s: float = 0.0) -> None:
         """Sets the thrust states u1 (N) and u1_dot (N/s) in this system's context.

@@ -1,8 +1,9 @@
 """The controllers a scenario can choose by name.
 
-Every controller is a LeafSystem with input ports `state` (12) and `desired` (18) and output
-ports `rotor_thrusts` (4, N) and `attitude_error` (1), so the flight diagram wires any of them
-the same way. To add one, write the LeafSystem and register a factory here.
+Every controller derives from drake_quad.control.base.Controller (input ports `state` (12) and
+`desired` (18), output ports `rotor_thrusts` (4, N) and `attitude_error` (1)), so
+drake_quad.simulation.closed_loop wires any of them the same way. To add one, derive from
+Controller and register a factory here.
 """
 
 
@@ -22,7 +23,7 @@ def _make_backstepping(*, vehicle, scenario):
     return BacksteppingController(vehicle=vehicle, gains=scenario.backstepping_gains)
 
 
-# name -> factory(*, vehicle: VehicleParams, scenario: Scenario) -> LeafSystem
+# name -> factory(*, vehicle: VehicleParams, scenario: Scenario) -> Controller
 CONTROLLERS = {
     "se3": _make_se3,
     "feedback_linearization": _make_feedback_linearization,

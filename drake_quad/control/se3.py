@@ -47,9 +47,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
-from drake_quad.control.base import DESIRED_SIZE
+from drake_quad.control.base import DESIRED_SIZE, Controller
 from drake_quad.errors import ControllerSingularityError
 from drake_quad.rotations import rotation_rows_from_euler_zxy
 from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
@@ -313,7 +313,7 @@ def desired_attitude_and_derivatives(state, desired, *, vehicle: VehicleParams, 
     }
 
 
-class Se3Controller(LeafSystem):
+class Se3Controller(Controller):
     """Geometric SE(3) tracking controller (Lee, Leok, McClamroch 2010), see the module docstring.
 
     .. pydrake_system::
@@ -323,91 +323,41 @@ class Se3Controller(LeafSystem):
         - state
         - desired
         - external_force_estimate
+        - external_force_estimate_rates
         output_ports:
         - rotor_thrusts
         - attitude_error
 
-    state (12): [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
-    desired (18): [p, v, a, jerk, snap of the reference in W, psi_d (rad), psi_d_dot, psi_d_ddot].
+    state, desired, rotor_thrusts: the Controller contract (drake_quad.control.base);
+      rotor_thrusts is the inverse mixer of [u1, M_B], unsaturated (the plant saturates).
     external_force_estimate (3, N, W): optional f_ext_hat_W; zero when neither connected nor fixed.
-    rotor_thrusts (4, N): inverse mixer of [u1, M_B]; unsaturated (the plant saturates).
-    attitude_error (1): Psi = 1/2 tr(I - R_des^T R), dimensionless, in [0, 2].
+    external_force_estimate_rates (6): optional [fdot_ext_hat_W (N/s), fddot_ext_hat_W (N/s^2)],
+      read only when external_force_estimate has a value; zero when neither connected nor fixed.
+    attitude_error (1): Psi = 1/2 tr(I - R_des^T R), R_des the law's desired attitude.
     """
 
     def __init__(self, *, vehicle: VehicleParams, gains: Se3Gains | None = None):
-        super().__init__()
+        super().__init__(vehicle=vehicle)
         gains = Se3Gains() if gains is None else gains
         _check_gains(gains)
-        vehicle.validate()
-        # Private copies: later edits to the caller's objects do not change this controller.
-        self._vehicle = dataclasses.replace(vehicle, inertia_kg_m2=[float(v) for v in vehicle.inertia_kg_m2])
+        # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains)
         self._constants = _law_constants(self._vehicle, self._gains)
         inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
-        if inverse_mixer.shape != (4, 4):
-            raise ValueError(f"inverse_mixer_matrix(vehicle) must be 4x4, got {inverse_mixer.shape}")
         self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
-
-        self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
-        self._desired_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
         self._force_estimate_port = self.DeclareVectorInputPort("external_force_estimate", 3)
         self._force_estimate_rates_port = self.DeclareVectorInputPort("external_force_estimate_rates", 6)
-        # Each output runs the law itself. A shared cache entry would save one run per logged
-        # sample of attitude_error but costs ~10 us on every rotor_thrusts evaluation, which
-        # the integrator requests thousands of times per simulated second.
-        self._rotor_thrusts_port = self.DeclareVectorOutputPort(
-            "rotor_thrusts", 4, self.CalcRotorThrusts,
-            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(),
-                                   self._force_estimate_port.ticket(),
-                                   self._force_estimate_rates_port.ticket()}
-        )
-        self._attitude_error_port = self.DeclareVectorOutputPort(
-            "attitude_error", 1, self.CalcAttitudeError,
-            prerequisites_of_calc={self._state_port.ticket(), self._desired_port.ticket(),
-                                   self._force_estimate_port.ticket(),
-                                   self._force_estimate_rates_port.ticket()}
-        )
-
-    @property
-    def vehicle(self) -> VehicleParams:
-        """A copy of the vehicle model the law uses."""
-        return dataclasses.replace(self._vehicle, inertia_kg_m2=list(self._vehicle.inertia_kg_m2))
 
     @property
     def gains(self) -> Se3Gains:
         """A copy of the gains."""
         return dataclasses.replace(self._gains)
 
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_desired_input_port(self):
-        return self._desired_port
-
     def get_external_force_estimate_input_port(self):
         return self._force_estimate_port
 
     def get_external_force_estimate_rates_input_port(self):
         return self._force_estimate_rates_port
-
-    def get_rotor_thrusts_output_port(self):
-        return self._rotor_thrusts_port
-
-    def get_attitude_error_output_port(self):
-        return self._attitude_error_port
-
-    @staticmethod
-    def AddToBuilder(*, builder, vehicle: VehicleParams, gains: "Se3Gains | None" = None, plant=None,
-                     name: str = "controller") -> "Se3Controller":
-        """Adds a named Se3Controller to builder and returns it. With plant (a QuadrotorPlant in
-        the same builder) the loop is closed: plant.state -> state, rotor_thrusts -> plant;
-        desired is left to connect."""
-        controller = builder.AddSystem(Se3Controller(vehicle=vehicle, gains=gains))
-        controller.set_name(name)
-        if plant is not None:
-            builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-            builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
-        return controller
 
     def _law(self, context):
         """Runs the control law; returns (rotor thrusts (4 floats, N), Psi)."""

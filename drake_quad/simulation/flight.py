@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import LogVectorOutput
 
 from drake_quad.control.force_estimator import ForceEstimator
 from drake_quad.control.registry import make_controller
@@ -36,6 +36,7 @@ from drake_quad.errors import ScenarioError
 from drake_quad.planning.planner import Plan
 from drake_quad.planning.planner import plan as make_plan
 from drake_quad.planning.world import World, load_world
+from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
 from drake_quad.simulation.forces import ExternalForceInjector
 from drake_quad.simulation.log import FlightLog
 from drake_quad.simulation.metrics import (Collision, FlightMetrics, IntegratorStats,
@@ -100,29 +101,17 @@ def build_flight_diagram(scenario, plan, *, controller_vehicle=None) -> FlightDi
         for studies of model mismatch.
     """
     builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(params=scenario.vehicle))
-    controller = builder.AddNamedSystem("controller", make_controller(
-        scenario.controller, vehicle=controller_vehicle or scenario.vehicle, scenario=scenario))
-    # Past its end a PiecewisePolynomial holds its final value; the end derivatives are zero,
-    # so the reference becomes a hover at the goal.
-    trajectory = builder.AddNamedSystem(
-        "trajectory", TrajectorySource(plan.trajectory, output_derivative_order=4))
-    yaw = builder.AddNamedSystem("yaw_reference",
-                                 ConstantVectorSource([scenario.yaw_rad, 0.0, 0.0]))
-    desired = builder.AddNamedSystem("desired", Multiplexer([15, 3]))
     forces = builder.AddNamedSystem("external_forces",
                                     ExternalForceInjector(pulses=list(scenario.forces)))
-
-    builder.Connect(trajectory.get_output_port(), desired.get_input_port(0))
-    builder.Connect(yaw.get_output_port(), desired.get_input_port(1))
-    builder.Connect(desired.get_output_port(), controller.get_desired_input_port())
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(controller.get_rotor_thrusts_output_port(),
-                    plant.get_rotor_thrusts_input_port())
-    builder.Connect(forces.get_external_force_output_port(),
-                    plant.get_external_force_input_port())
+    desired = add_reference(builder=builder, position_trajectory=plan.trajectory, yaw_rad=scenario.yaw_rad)
+    loop = add_closed_loop(
+        builder=builder, plant_vehicle=scenario.vehicle,
+        controller=make_controller(scenario.controller, vehicle=controller_vehicle or scenario.vehicle,
+                                   scenario=scenario),
+        desired=desired, external_force=forces.get_external_force_output_port())
+    plant, controller = loop.plant, loop.controller
     logged = [("state", plant.get_state_output_port()),
-              ("desired", desired.get_output_port()),
+              ("desired", desired),
               ("attitude_error", controller.get_attitude_error_output_port()),
               ("rotor_thrusts", controller.get_rotor_thrusts_output_port()),
               ("external_force", forces.get_external_force_output_port())]

@@ -1,0 +1,102 @@
+"""The closed loop: a QuadrotorPlant and any Controller, wired through the controller contract.
+
+Every closed loop in drake_quad (the flight Diagram, the controller timings, the tests) is built
+here, so the wiring exists once:
+
+  desired (an OutputPort, 18) -----------------------> controller.desired
+  QuadrotorPlant.state ------------------------------> controller.state
+  controller.rotor_thrusts --------------------------> QuadrotorPlant.rotor_thrusts
+  external_force (an OutputPort, 3, N, W; optional) -> QuadrotorPlant.external_force
+
+Only the ports of drake_quad.control.base.Controller are used, so a controller added to the
+registry flies here unchanged. `add_reference` builds the usual desired signal: a
+TrajectorySource of the planned position (through snap) joined with a yaw reference.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, TrajectorySource
+
+from drake_quad.control.base import DESIRED_SIZE, Controller
+from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.vehicle import VehicleParams
+
+# Entries of the desired vector that come from the position trajectory (p, v, a, jerk, snap).
+_POSITION_REFERENCE_SIZE = 15
+
+
+@dataclass
+class ClosedLoop:
+    """Handles to the systems add_closed_loop added to a builder."""
+
+    # The vehicle (QuadrotorPlant); its `state` output is the loop's state.
+    plant: QuadrotorPlant
+    # The controller (a drake_quad.control.base.Controller), now in the builder.
+    controller: Controller
+
+
+def add_closed_loop(*, builder, plant_vehicle: VehicleParams, controller: Controller, desired=None,
+                    external_force=None, plant_name: str = "quadrotor",
+                    controller_name: str = "controller") -> ClosedLoop:
+    """Adds a QuadrotorPlant(plant_vehicle) and `controller` to builder and closes the loop.
+
+    Args:
+        builder: a DiagramBuilder.
+        plant_vehicle: the simulated vehicle (the controller keeps its own model of it).
+        controller: a Controller not yet in any builder.
+        desired: an OutputPort (18, drake_quad.control.base layout) to connect to
+            controller.desired, or None to leave that input for the caller.
+        external_force: an OutputPort (3, N, world frame) to connect to the plant's
+            external_force input, or None (the force is then zero unless connected later).
+        plant_name, controller_name: the systems' names in the Diagram.
+
+    Returns:
+        ClosedLoop with the plant and the controller.
+    """
+    if not isinstance(controller, Controller):
+        raise TypeError(f"add_closed_loop: controller must be a drake_quad Controller, got "
+                        f"{type(controller).__name__}")
+    plant = builder.AddNamedSystem(plant_name, QuadrotorPlant(params=plant_vehicle))
+    builder.AddNamedSystem(controller_name, controller)
+    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+    builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
+    if desired is not None:
+        builder.Connect(desired, controller.get_desired_input_port())
+    if external_force is not None:
+        builder.Connect(external_force, plant.get_external_force_input_port())
+    return ClosedLoop(plant=plant, controller=controller)
+
+
+def add_reference(*, builder, position_trajectory=None, hover_point_W_m=None, yaw_rad: float = 0.0,
+                  yaw_trajectory=None):
+    """Adds the source of the controller's desired vector and returns its OutputPort (18).
+
+    The position part is `position_trajectory` (a 3x1 PiecewisePolynomial, emitted through its
+    fourth derivative, snap) or the constant `hover_point_W_m` (m, W; zero derivatives); the
+    yaw part is `yaw_trajectory` (1x1, emitted through its second derivative) or the constant
+    yaw_rad (rad) with zero rates. Past its end a PiecewisePolynomial holds its final value and
+    its derivatives are zero, so a trajectory's reference ends in a hover at its end point.
+    The systems are named "trajectory" (or "hover_point"), "yaw_reference" and "desired".
+    """
+    if (position_trajectory is None) == (hover_point_W_m is None):
+        raise ValueError("add_reference: give exactly one of position_trajectory and hover_point_W_m")
+    if position_trajectory is None and yaw_trajectory is None:
+        desired = np.zeros(DESIRED_SIZE)
+        desired[0:3] = hover_point_W_m
+        desired[_POSITION_REFERENCE_SIZE] = yaw_rad
+        return builder.AddNamedSystem("desired", ConstantVectorSource(desired)).get_output_port()
+    if position_trajectory is None:
+        position = builder.AddNamedSystem("hover_point", ConstantVectorSource(
+            np.concatenate([np.asarray(hover_point_W_m, dtype=float), np.zeros(12)])))
+    else:
+        position = builder.AddNamedSystem(
+            "trajectory", TrajectorySource(position_trajectory, output_derivative_order=4))
+    if yaw_trajectory is None:
+        yaw = builder.AddNamedSystem("yaw_reference", ConstantVectorSource([yaw_rad, 0.0, 0.0]))
+    else:
+        yaw = builder.AddNamedSystem("yaw_reference", TrajectorySource(yaw_trajectory, output_derivative_order=2))
+    mux = builder.AddNamedSystem("desired", Multiplexer([_POSITION_REFERENCE_SIZE, 3]))
+    builder.Connect(position.get_output_port(), mux.get_input_port(0))
+    builder.Connect(yaw.get_output_port(), mux.get_input_port(1))
+    return mux.get_output_port()

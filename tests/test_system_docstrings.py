@@ -1,0 +1,80 @@
+"""Every LeafSystem in drake_quad documents its ports in a `.. pydrake_system::` block that names
+exactly the ports it declares, in order.
+
+The systems are discovered by importing every module of the package and collecting the
+LeafSystem subclasses defined in it, so a system added later is checked without editing this
+file; it is built from the keyword arguments below (add one there if a new system needs it).
+"""
+
+import importlib
+import inspect
+import pkgutil
+import textwrap
+
+import pytest
+import yaml
+from pydrake.systems.framework import LeafSystem
+
+import drake_quad
+from drake_quad.vehicle import VehicleParams
+
+# Values for the required keyword arguments of the systems' constructors, by name.
+CONSTRUCTOR_ARGUMENTS = {"vehicle": VehicleParams, "params": VehicleParams}
+BLOCK_MARKER = ".. pydrake_system::"
+
+
+def _leaf_system_classes():
+    classes = {}
+    for module_info in pkgutil.walk_packages(drake_quad.__path__, prefix="drake_quad."):
+        module = importlib.import_module(module_info.name)
+        for _, cls in inspect.getmembers(module, inspect.isclass):
+            if issubclass(cls, LeafSystem) and cls.__module__.startswith("drake_quad."):
+                classes[f"{cls.__module__}.{cls.__qualname__}"] = cls
+    return classes
+
+
+CLASSES = _leaf_system_classes()
+
+
+def _build(cls):
+    arguments = {}
+    for parameter in inspect.signature(cls.__init__).parameters.values():
+        if parameter.name == "self" or parameter.default is not inspect.Parameter.empty:
+            continue
+        if parameter.kind in (parameter.VAR_POSITIONAL, parameter.VAR_KEYWORD):
+            continue
+        assert parameter.name in CONSTRUCTOR_ARGUMENTS, (
+            f"{cls.__name__}() needs {parameter.name!r}: add a value to CONSTRUCTOR_ARGUMENTS")
+        arguments[parameter.name] = CONSTRUCTOR_ARGUMENTS[parameter.name]()
+    return cls(**arguments)
+
+
+def _documented_ports(cls):
+    """(name, input port names, output port names) from the class docstring's block."""
+    doc = inspect.getdoc(cls) or ""
+    assert BLOCK_MARKER in doc, f"{cls.__name__} has no {BLOCK_MARKER} block"
+    lines = doc.split(BLOCK_MARKER, 1)[1].splitlines()[1:]
+    block = []
+    for line in lines:
+        if line.strip() and not line.startswith((" ", "\t")):
+            break  # the block ends at the first line that is not indented
+        block.append(line)
+    data = yaml.safe_load(textwrap.dedent("\n".join(block)))
+    return data["name"], list(data.get("input_ports") or []), list(data.get("output_ports") or [])
+
+
+def test_the_package_has_the_expected_systems():
+    # Discovery works: the plant, the contract, three controllers, the estimator, the injector.
+    names = {cls.__name__ for cls in CLASSES.values()}
+    assert {"QuadrotorPlant", "Controller", "Se3Controller", "FeedbackLinearizationController",
+            "BacksteppingController", "ForceEstimator", "ExternalForceInjector"} <= names
+
+
+@pytest.mark.parametrize("qualified_name", sorted(CLASSES))
+def test_pydrake_system_block_lists_exactly_the_declared_ports(qualified_name):
+    cls = CLASSES[qualified_name]
+    name, inputs, outputs = _documented_ports(cls)
+    assert name == cls.__name__
+    system = _build(cls)
+    assert inputs == [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+    assert outputs == [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
