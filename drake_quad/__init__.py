@@ -25,7 +25,6 @@ _EXPORTS = {
     "PointError": "errors",
     "NoPathError": "errors",
     "PlanningError": "errors",
-    "ConditioningError": "errors",
     "EulerSingularityError": "errors",
     "DrakeQuadError": "errors",
     "InputError": "errors",

@@ -66,7 +66,7 @@ def _check_keys(data, schema, key_path, describe):
             raise describe(f"'{key_path}' must be a string, got {data!r}")
 
 
-def load_typed_yaml(path, schema, error_type, defaults=None):
+def load_typed_yaml(path, schema, error_type, defaults=None, prepare=None):
     """Loads `path` into an instance of dataclass `schema`.
 
     Args:
@@ -74,6 +74,9 @@ def load_typed_yaml(path, schema, error_type, defaults=None):
       schema: a dataclass type; nested dataclasses, lists and Optional fields are allowed.
       error_type: exception class raised (with the file name in the message) on any problem.
       defaults: an instance whose values fill keys the file omits (default: schema()).
+      prepare: optional function of the parsed document returning the document to load (for
+        a key with a shorthand form, such as a scenario's `vehicle: crazyflie`); it raises
+        error_type itself on a bad value.
 
     Raises:
       error_type: unreadable or empty file, YAML syntax error (with its line), unknown key
@@ -97,6 +100,11 @@ def load_typed_yaml(path, schema, error_type, defaults=None):
     def describe(message):
         return error_type(f"{path}: {message}")
 
+    if prepare is not None:
+        prepared = prepare(data)
+        if prepared is not data:
+            data = prepared
+            text = yaml.safe_dump(data)
     _check_keys(data, schema, "", describe)
     try:
         return yaml_load_typed(schema=schema, data=text,

@@ -8,7 +8,7 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 import drake_quad.planning.planner as planner_module
-from drake_quad.errors import PlanningError, PointError
+from drake_quad.errors import PlanningError
 from drake_quad.planning.planner import PlanConfig, plan, plan_to_dict
 from drake_quad.planning.trajectory_collision import Collision
 from drake_quad.planning.world import Box, World, load_world
@@ -27,8 +27,9 @@ WAYPOINT_TOLERANCE_M = 1e-8
 # Time-allocation cap in the grid-path fallback test (iterations).
 FALLBACK_ALLOCATION_ITERATIONS = 50
 
-JSON_KEYS = {"world", "start", "goal", "planner", "grid", "search", "pruned_path", "timings_s", "trajectory"}
-TIMING_KEYS = {"grid", "search", "prune", "min_snap", "time_allocation", "collision", "total"}
+JSON_KEYS = {"world", "start", "goal", "planner", "grid", "search", "pruned_path", "timings_s", "trajectory",
+             "yaw_rad", "vehicle", "feasibility"}
+TIMING_KEYS = {"grid", "search", "prune", "min_snap", "time_allocation", "collision", "feasibility", "total"}
 TRAJECTORY_KEYS = {"waypoints", "segment_durations", "duration_s", "snap_cost", "total_cost",
                    "polynomial_order", "coefficients", "collision_free", "inserted_waypoints",
                    "time_allocation"}
@@ -204,12 +205,12 @@ def test_persistent_collision_raises_planning_error_naming_segment_and_obstacle(
                                         max_time_allocation_iterations=FALLBACK_ALLOCATION_ITERATIONS))
 
 
-def test_missing_start_or_goal_is_a_point_error(l_world):
+def test_missing_start_or_goal_is_a_value_error(l_world):
     no_points = l_corridor_world()
     no_points.start = None
-    with pytest.raises(PointError, match="start: none given"):
+    with pytest.raises(ValueError, match="no start"):
         plan(no_points)
-    with pytest.raises(PointError, match="goal must be three finite"):
+    with pytest.raises(ValueError, match="goal must be three finite"):
         plan(l_world, goal=[1.0, np.nan, 0.5])
 
 

@@ -11,6 +11,15 @@ tested collision-free, so every point between them is free. Should collisions re
 waypoints between the two pruned waypoints that enclose each colliding segment are replaced by the
 grid path's points between them (cell centres of free cells, 26-connected, so every straight step
 is free); a collision after that raises PlanningError naming the segment and the obstacle.
+
+Feasibility-aware timing (drake_quad.planning.feasibility): given a vehicle with rotor thrust
+limits, the collision-free trajectory is checked by differential flatness every millisecond;
+when some rotor would need a thrust outside [min + margin, max - margin], all segment durations
+are scaled by the smallest factor k > 1 that brings every rotor inside (bisection, tight to
+0.5% of the band). Scaling every duration by k gives p(t / k) exactly (the minimum-snap optimum
+for durations k T is the time-scaled optimum for T: the snap cost scales as k^-7 for every
+candidate alike), so the path, and so its collision check, is unchanged. The plan is then the
+fastest uniformly slowed version of the c_tau optimum that the vehicle can fly.
 """
 
 import math
@@ -19,17 +28,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_quad.errors import PlanningError, PointError
+from drake_quad.errors import PlanningError
+from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SAMPLE_PERIOD_S,
+                                             feasibility_of_coefficients, time_scale_for_feasibility,
+                                             time_scaled_coefficients)
 from drake_quad.planning.grid import OccupancyGrid
-from drake_quad.planning.minsnap import min_snap
+from drake_quad.planning.minsnap import min_snap, piecewise_polynomial_from_coefficients
 from drake_quad.planning.prune import prune_path
 from drake_quad.planning.search import PLANNERS, find_path
 from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, allocate_times
+from drake_quad.vehicle import vehicle_to_dict
 from drake_quad.planning.trajectory_collision import Collision, find_collisions, first_collision_per_segment
 
 POLYNOMIAL_ORDER = 9
 TIME_ALLOCATION_METHODS = ("fast", "seed")
-TIMING_KEYS = ("grid", "search", "prune", "min_snap", "time_allocation", "collision", "total")
+TIMING_KEYS = ("grid", "search", "prune", "min_snap", "time_allocation", "collision", "feasibility",
+               "total")
 
 
 @dataclass
@@ -56,6 +70,13 @@ class PlanConfig:
     max_collision_iterations: int = 10
     # Iteration cap of one time-allocation run (count, >= 1; L-BFGS-B iterations or descent steps).
     max_time_allocation_iterations: int = DEFAULT_MAX_ITERATIONS
+    # Control margin kept for the feedback: each rotor's required thrust must stay in
+    # [min + margin, max - margin], margin this fraction of the thrust range (in [0, 0.5)).
+    feasibility_margin: float = DEFAULT_MARGIN_FRACTION
+    # Slow the trajectory until the vehicle's rotors can fly it (when the vehicle has limits).
+    feasibility_scaling: bool = True
+    # Spacing of the feasibility samples in trajectory time (s), at most 1 ms by default.
+    feasibility_sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S
 
     def validate(self) -> None:
         """Raises ValueError naming the first field whose value is out of range."""
@@ -89,6 +110,14 @@ class PlanConfig:
         integer("seed", 0)
         integer("max_collision_iterations", 0)
         integer("max_time_allocation_iterations", 1)
+        real("feasibility_margin", positive=False)
+        if not self.feasibility_margin < 0.5:
+            raise ValueError(f"PlanConfig.feasibility_margin must be < 0.5 (a fraction of the thrust "
+                             f"range on each side), got {self.feasibility_margin!r}")
+        real("feasibility_sample_period_s", positive=True)
+        if not isinstance(self.feasibility_scaling, bool):
+            raise ValueError(f"PlanConfig.feasibility_scaling must be true or false, got "
+                             f"{self.feasibility_scaling!r}")
 
 
 @dataclass
@@ -146,17 +175,24 @@ class Plan:
     timings_s: dict
     # Every trajectory the collision loop checked, first to last.
     collision_history: list[CollisionIteration] = field(default_factory=list)
+    # The vehicle the plan was checked against (VehicleParams; None: not checked).
+    vehicle: object = None
+    # Yaw psi held along the trajectory in the feasibility check (rad).
+    yaw_rad: float = 0.0
+    # What the vehicle must do along the final trajectory (feasibility.Feasibility; None without
+    # a vehicle).
+    feasibility: object = None
 
 
 def _point(value, which: str, world) -> np.ndarray:
     if value is None:
         value = getattr(world, which)
     if value is None:
-        raise PointError(f"{which}: none given and the world "
-                         f"{getattr(world, 'source', '') or world.name!r} defines none")
+        raise ValueError(f"no {which} given and the world {getattr(world, 'source', '') or world.name!r} "
+                         f"defines none")
     point = np.asarray(value, dtype=float)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
-        raise PointError(f"{which} must be three finite coordinates (m), got {value!r}")
+        raise ValueError(f"{which} must be three finite coordinates (m), got {value!r}")
     return point
 
 
@@ -173,13 +209,18 @@ def _indices_in_path(pruned: np.ndarray, path: np.ndarray) -> np.ndarray:
     return np.array(indices, dtype=int)
 
 
-def plan(world, start=None, goal=None, config: PlanConfig | None = None) -> Plan:
+def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehicle=None,
+         yaw_rad: float = 0.0) -> Plan:
     """Plans a collision-free minimum-snap trajectory from start to goal through `world`.
 
     Args:
         world: a drake_quad.World.
         start, goal: (3,) positions (m, world frame); default world.start / world.goal.
         config: PlanConfig (defaults when None); validated here.
+        vehicle: VehicleParams to check the trajectory against (module docstring); with rotor
+            thrust limits and config.feasibility_scaling the trajectory is slowed until the
+            rotors can fly it. None: no check.
+        yaw_rad: constant yaw psi (rad) of the flight, for the check.
 
     Returns:
         Plan.
@@ -187,7 +228,8 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None) -> Plan
     Raises:
         ValueError: a missing or malformed start/goal, or a bad config field.
         PointError, NoPathError: from the grid search.
-        PlanningError: the trajectory still collides after the grid-path fallback.
+        PlanningError: the trajectory still collides after the grid-path fallback, or the
+            vehicle's hover thrust lies outside its margin-narrowed rotor limits.
     """
     config = PlanConfig() if config is None else config
     config.validate()
@@ -268,7 +310,26 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None) -> Plan
                 f"point {np.round(hit.point_W, 3).tolist()} m")
 
     durations = solution.durations.copy()
-    trajectory = solution.trajectory  # the PiecewisePolynomial is built here
+    coefficients = solution.coefficients.copy()
+    snap_cost = float(solution.snap_cost)
+    feasible = None
+    if vehicle is not None:
+        vehicle.validate()
+        t0 = time.perf_counter()
+        margin, period = config.feasibility_margin, config.feasibility_sample_period_s
+        if config.feasibility_scaling and vehicle.rotor_thrust_min_N is not None \
+                and vehicle.rotor_thrust_max_N is not None:
+            scale, feasible = time_scale_for_feasibility(coefficients, durations, vehicle, yaw_rad,
+                                                         margin=margin, sample_period_s=period)
+        else:
+            scale, feasible = 1.0, feasibility_of_coefficients(coefficients, durations, vehicle, yaw_rad,
+                                                               margin=margin, sample_period_s=period)
+        if scale != 1.0:
+            coefficients, durations = time_scaled_coefficients(coefficients, durations, scale)
+            snap_cost *= scale ** -7  # J_snap(k T) = k^-7 J_snap(T)
+        timings["feasibility"] = time.perf_counter() - t0
+    trajectory = solution.trajectory if feasible is None or feasible.time_scale == 1.0 else \
+        piecewise_polynomial_from_coefficients(coefficients, durations)
     timings["total"] = time.perf_counter() - t_begin
     return Plan(
         world=world,
@@ -282,14 +343,17 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None) -> Plan
         waypoints=np.array(points),
         trajectory=trajectory,
         segment_durations=durations,
-        snap_cost=float(solution.snap_cost),
-        total_cost=float(solution.snap_cost + config.c_tau * durations.sum()),
+        snap_cost=snap_cost,
+        total_cost=float(snap_cost + config.c_tau * durations.sum()),
         inserted_waypoints=len(points) - initial_count,
         collision_free=not colliding,
-        coefficients=solution.coefficients.copy(),
+        coefficients=coefficients,
         time_allocation=allocation,
         timings_s=timings,
         collision_history=history,
+        vehicle=vehicle,
+        yaw_rad=float(yaw_rad),
+        feasibility=feasible,
     )
 
 
@@ -336,4 +400,7 @@ def plan_to_dict(plan: Plan) -> dict:
                 "warning": None if allocation.warning is None else str(allocation.warning),
             },
         },
+        "yaw_rad": float(plan.yaw_rad),
+        "vehicle": None if plan.vehicle is None else vehicle_to_dict(plan.vehicle),
+        "feasibility": None if plan.feasibility is None else plan.feasibility.to_dict(),
     }

@@ -331,7 +331,8 @@ def fly(scenario, *, plan=None, world=None, duration_s=None, controller_vehicle=
     """
     world = world or load_world(scenario.world)
     if plan is None:
-        plan = make_plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner)
+        plan = make_plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner,
+                         vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
     t_final = duration_s if duration_s is not None else flight_duration_s(
         scenario, plan.trajectory.end_time())
     printer = _progress_printer(t_final) if progress else None

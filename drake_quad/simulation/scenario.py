@@ -5,6 +5,11 @@ A scenario is YAML loaded with `pydrake.common.yaml.yaml_load_typed` into `Scena
 is optional and defaults to the study's values (Kim and Lee, "Planning and control of a
 quadrotor in 3-D among obstacles"): the vehicle, the gains, the initial perturbation. Unknown
 keys are errors that name the key path. Paths inside a scenario are relative to its file.
+
+The key `vehicle` takes a preset name (`vehicle: crazyflie`, drake_quad.vehicle), a vehicle
+file, a mapping of VehicleParams keys (the study's vehicle with those changed), or a mapping
+with `preset:` plus keys that override the preset's. Without a `gains` key the SE(3) gains
+follow the vehicle (drake_quad.control.tuning).
 """
 
 import dataclasses
@@ -21,7 +26,8 @@ from drake_quad.control.se3 import Se3Gains
 from drake_quad.errors import ScenarioError
 from drake_quad.planning.planner import PlanConfig
 from drake_quad.simulation.forces import ForcePulse
-from drake_quad.vehicle import VehicleParams
+from drake_quad.errors import InputError
+from drake_quad.vehicle import VehicleParams, vehicle_from_spec
 from drake_quad.yaml_io import load_typed_yaml
 
 # The study's disturbed run (its case 2): three pulses, world frame, newtons.
@@ -100,11 +106,12 @@ class Scenario:
     goal: list[float] | None = None
     # Grid, search, minimum-snap and time-allocation settings.
     planner: PlanConfig = field(default_factory=PlanConfig)
-    # The vehicle (the plant's parameters; the controller uses the same unless mismatched).
+    # The vehicle (the plant's parameters; the controller uses the same unless mismatched): a
+    # preset name, or a mapping (optionally `preset:` plus overrides), see the module docstring.
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     # Controller name: se3, feedback_linearization or backstepping (drake_quad.control.registry).
     controller: str = "se3"
-    # Gains of the SE(3) controller.
+    # Gains of the SE(3) controller; when the file has no `gains`, those of the vehicle's tuning.
     gains: Se3Gains = field(default_factory=Se3Gains)
     # Estimate the external force (drake_quad.control.force_estimator) and subtract it in the SE(3)
     # controller's F_des; controller se3 only.
@@ -188,7 +195,25 @@ def load_scenario(path) -> Scenario:
         missing or unreadable world file).
     """
     path = pathlib.Path(path)
-    scenario = load_typed_yaml(path, Scenario, ScenarioError)
+    given = {}
+
+    def prepare(data):
+        # A preset name or a `preset:` mapping becomes the full VehicleParams mapping.
+        if not isinstance(data, dict):
+            return data
+        given["gains"] = "gains" in data
+        spec = data.get("vehicle")
+        if isinstance(spec, str) or (isinstance(spec, dict) and spec.get("preset")):
+            try:
+                vehicle = vehicle_from_spec(spec, where="vehicle", relative_to=path.parent)
+            except InputError as e:
+                raise ScenarioError(f"{path}: {e}") from None
+            return {**data, "vehicle": dataclasses.asdict(vehicle)}
+        return data
+
+    scenario = load_typed_yaml(path, Scenario, ScenarioError, prepare=prepare)
+    if not given.get("gains", False):
+        scenario.gains = _vehicle_gains(scenario.vehicle, str(path))
     if not scenario.world:
         raise ScenarioError(f"{path}: the key 'world' (a world file) is required")
     world_path = (path.parent / scenario.world).resolve()
@@ -209,6 +234,26 @@ def scenario_for_world(world_path, *, start=None, goal=None) -> Scenario:
                         goal=None if goal is None else list(goal))
     scenario.validate(source=str(world_path))
     return scenario
+
+
+def _vehicle_gains(vehicle, source):
+    from drake_quad.control.tuning import se3_gains_for_vehicle
+    try:
+        return se3_gains_for_vehicle(vehicle.validate())
+    except ValueError as e:
+        raise ScenarioError(f"{source}: 'vehicle': {e}") from None
+
+
+def with_vehicle(scenario: Scenario, spec) -> Scenario:
+    """A copy of `scenario` flying another vehicle (a preset name, a file or a VehicleParams),
+    with the SE(3) gains of that vehicle (drake_quad.control.tuning): gains tuned for one
+    vehicle do not carry over to another.
+
+    Raises:
+      InputError: an unknown preset or a bad vehicle file, naming it.
+    """
+    vehicle = vehicle_from_spec(spec, where="--vehicle")
+    return with_overrides(scenario, vehicle=vehicle, gains=_vehicle_gains(vehicle, scenario.name))
 
 
 def with_overrides(scenario: Scenario, **changes) -> Scenario:

@@ -1,0 +1,19 @@
+# Bitcraze Crazyflie 2.x. Sources: J. Forster, "System identification of the Crazyflie 2.0
+# nano quadrocopter", ETH Zurich, 2015 (its thrust and yaw-moment coefficients and motor time
+# constant as RotorPy gives them: spencerfolk/rotorpy, rotorpy/vehicles/crazyflie_params.py),
+# and the Crazyflie firmware's physical constants "based on Julian Forster's system
+# identification" (mass, arm, inertia, torque-to-thrust ratio).
+mass_kg: 0.027                            # Forster 2015 / Bitcraze spec 27 g (RotorPy uses 0.03)
+arm_length_m: 0.046                       # firmware CRAZYFLIE_ARM_LENGTH; 92 mm motor-to-motor diagonal
+drag_torque_coefficient_m: 0.005964552    # firmware THRUST_TO_TORQUE_m (motor torque = 0.00596 m x thrust)
+inertia_kg_m2: [16.6e-6, 16.6e-6, 29.3e-6] # Forster 2015 diagonal (off-diagonal <= 1.8e-6 neglected)
+gravity_m_s2: 9.81
+rotor_thrust_min_N: 0.0                   # rotor speed >= 0 rad/s
+rotor_thrust_max_N: 0.14375               # k_f w_max^2 = 2.3e-8 N/(rad/s)^2 x (2500 rad/s)^2
+layout: "x"
+motor_time_constant_s: 0.072              # RotorPy crazyflie tau_m (Forster 2015)
+tuning:
+  position_natural_frequency_rad_s: 2.0
+  position_damping: 0.8
+  attitude_natural_frequency_rad_s: 6.0   # below 1 / (2 tau) = 6.9 rad/s of the slow motors
+  attitude_damping: 1.0
