@@ -1,17 +1,325 @@
-"""Typed YAML loading with error messages that name the file and the offending key.
+"""Reading input files so that any bytes end in the project's own error naming the file.
 
-`pydrake.common.yaml.yaml_load_typed` does the loading (it rejects unknown keys); this module
-first walks the raw document against the dataclass schema so that a typo is reported with its
-full key path ("simulation.integratr") and the keys that would have been accepted.
+`read_text` decodes UTF-8 (naming the line of the first bad byte). `parse_yaml` and
+`parse_json` turn text into plain dicts, lists and scalars, refusing what the standard loaders
+let through or crash on: duplicate keys (the last one silently won; here the error names the
+key and both lines), nesting deeper than MAX_NESTING (PyYAML's pure-Python composer raises
+RecursionError and libyaml's overflows the C stack), and aliases that expand past MAX_NODES
+nodes ("billion laughs").
+
+`parse_yaml` builds the document from libyaml's event stream with an explicit stack instead of
+PyYAML's composer and constructor: on a 100,000-box world (7 MB) composing costs about 6 s of
+CPU, almost all of it in resolving each scalar's tag through the path-resolver machinery; the
+events take about 1 s and this builder about 2 s more. Scalars resolve as yaml.safe_load
+resolves them (YAML 1.1 implicit tags, PyYAML's SafeConstructor for the values).
+
+`load_typed_yaml` then loads a configuration dataclass with
+`pydrake.common.yaml.yaml_load_typed` (it rejects unknown keys), after a walk of the raw
+document against the schema that reports a typo with its full key path
+("simulation.integratr") and the keys that would have been accepted.
 """
 
 import dataclasses
+import json
 import pathlib
+import re
+import reprlib
 import types
 import typing
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+
+# Deepest nesting of mappings and lists accepted in any input file; our formats need 4.
+MAX_NESTING = 64
+# Most nodes (scalars, mappings, lists) a document may hold once its aliases are expanded.
+MAX_NODES = 10_000_000
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxstring, _SHORT.maxother, _SHORT.maxlist, _SHORT.maxdict = 3, 60, 60, 6, 6
+
+
+def short_repr(value) -> str:
+    """repr() cut to a readable length for error messages (deep or long values included)."""
+    return _SHORT.repr(value)
+
+
+def read_text(path, error_type, what="file") -> str:
+    """The file's text, decoded as UTF-8 (a leading byte-order mark is dropped).
+
+    Raises:
+      error_type: naming the file: it cannot be read, or it is not UTF-8 (with the line and
+        byte offset of the first bad byte).
+    """
+    path = pathlib.Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise error_type(f"{path}: unreadable {what}: no such file") from None
+    except IsADirectoryError:
+        raise error_type(f"{path}: unreadable {what}: it is a folder") from None
+    except OSError as e:
+        raise error_type(f"{path}: unreadable {what}: {e.strerror or e}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise error_type(f"{path}: unreadable {what}: not UTF-8 text (line {line}: byte "
+                         f"0x{data[e.start]:02x} at offset {e.start}, {e.reason})") from None
+
+
+class _Resolver(yaml.resolver.Resolver):
+    """The implicit tags of yaml.SafeLoader, looked up without the path-resolver stack."""
+
+
+_IMPLICIT = _Resolver.yaml_implicit_resolvers
+_CONSTRUCTOR = yaml.constructor.SafeConstructor()
+_SCALAR_TAGS = {
+    "tag:yaml.org,2002:str": None,
+    "tag:yaml.org,2002:int": _CONSTRUCTOR.construct_yaml_int,
+    "tag:yaml.org,2002:float": _CONSTRUCTOR.construct_yaml_float,
+    "tag:yaml.org,2002:bool": _CONSTRUCTOR.construct_yaml_bool,
+    "tag:yaml.org,2002:null": _CONSTRUCTOR.construct_yaml_null,
+    "tag:yaml.org,2002:timestamp": _CONSTRUCTOR.construct_yaml_timestamp,
+    "tag:yaml.org,2002:merge": None,  # the key "<<", applied by _place
+}
+# YAML 1.1 as PyYAML reads it: a float has a dot, and an exponent needs its sign ("1.0e3" is text).
+# PyYAML takes no sign before a leading dot ("-.5" is text).
+_FLOAT_PATTERN = re.compile(r"(?:[-+]?[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+][0-9]+)?\Z")
+_INT_PATTERN = re.compile(r"[-+]?(?:0|[1-9][0-9]*)\Z")
+
+
+def _scalar(event):
+    """The Python value of a scalar event, as yaml.safe_load would construct it."""
+    value = event.value
+    tag = event.tag
+    if tag is None or tag == "!":
+        if not event.implicit[0] or event.style:  # quoted, or a literal / folded block
+            return value
+        # The two common forms first: plain decimal integers and floats with a dot.
+        if _INT_PATTERN.match(value):
+            return int(value)
+        if "." in value and _FLOAT_PATTERN.match(value):
+            return float(value)
+        tag = "tag:yaml.org,2002:str"
+        for candidate, regexp in _IMPLICIT.get(value[:1] if value else "", []):
+            if regexp.match(value):
+                tag = candidate
+                break
+    if tag not in _SCALAR_TAGS:
+        raise ValueError(f"unsupported tag {tag!r}")
+    construct = _SCALAR_TAGS[tag]
+    if construct is None:
+        return value
+    return construct(yaml.ScalarNode(tag, value))
+
+
+def _line(event) -> int:
+    return event.start_mark.line + 1
+
+
+def _yaml_error_text(e) -> str:
+    mark = getattr(e, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+    return f"{where}YAML syntax error: {problem}"
+
+
+def parse_yaml(text: str, source, error_type):
+    """One YAML document as plain Python values (dict, list, str, int, float, bool, None).
+
+    Mappings are dicts in file order. Merge keys (`<<: *base`) are applied as yaml.safe_load
+    applies them. None for an empty document (only comments).
+
+    Raises:
+      error_type: naming `source`: a syntax error (line, column), a duplicate key (the key and
+        both lines), nesting deeper than MAX_NESTING (the line), more than MAX_NODES nodes
+        after alias expansion, a second document, or a tag other than YAML's plain ones.
+    """
+    def fail(message):
+        return error_type(f"{source}: {message}")
+
+    # Each open container: [is a mapping, value, anchor, pending key as a 1-tuple or None,
+    # {key: line}, expanded node count, values merged in by "<<"].
+    stack = []
+    anchors = {}  # anchor -> (value, expanded node count)
+    root = None
+    documents = 0
+    nodes = 0
+    try:
+        for event in yaml.parse(text, Loader=yaml.CSafeLoader):
+            kind = type(event)
+            if kind is yaml.ScalarEvent:
+                try:
+                    value = _scalar(event)
+                except (ValueError, yaml.YAMLError) as e:
+                    raise fail(f"line {_line(event)}: {short_repr(event.value)}: {e}") from None
+                size = 1
+            elif kind is yaml.AliasEvent:
+                if event.anchor not in anchors:
+                    raise fail(f"line {_line(event)}: unknown alias *{event.anchor}")
+                value, size = anchors[event.anchor]
+            elif kind is yaml.MappingStartEvent or kind is yaml.SequenceStartEvent:
+                if len(stack) >= MAX_NESTING:
+                    raise fail(f"line {_line(event)}: nested too deeply (more than "
+                               f"{MAX_NESTING} levels of mappings and lists)")
+                mapping = kind is yaml.MappingStartEvent
+                if event.tag not in (None, "!", "tag:yaml.org,2002:map" if mapping
+                                     else "tag:yaml.org,2002:seq"):
+                    raise fail(f"line {_line(event)}: unsupported tag {event.tag!r}")
+                stack.append([mapping, {} if mapping else [], event.anchor, None, {}, 1, {}])
+                continue
+            elif kind is yaml.MappingEndEvent or kind is yaml.SequenceEndEvent:
+                mapping, value, anchor, _, _, size, merged = stack.pop()
+                if merged:
+                    value = {**merged, **value}
+                if anchor is not None:
+                    anchors[anchor] = (value, size)
+                nodes += 1
+                _place(stack, value, size, event, fail)
+                if not stack:
+                    root = value
+                continue
+            elif kind is yaml.DocumentStartEvent:
+                documents += 1
+                if documents > 1:
+                    raise fail(f"line {_line(event)}: a second YAML document; a file holds one")
+                continue
+            else:  # stream start and end, document end
+                continue
+            nodes += size
+            if nodes > MAX_NODES:
+                raise fail(f"line {_line(event)}: more than {MAX_NODES} values once aliases "
+                           "are expanded")
+            if kind is yaml.ScalarEvent and event.anchor is not None:
+                anchors[event.anchor] = (value, size)
+            if not stack:
+                root = value
+            else:
+                _place(stack, value, size, event, fail)
+    except yaml.YAMLError as e:
+        raise fail(_yaml_error_text(e)) from None
+    return root
+
+
+def _place(stack, value, size, event, fail):
+    """Adds a finished value to the innermost open container (as a key or value of a mapping)."""
+    if not stack:
+        return
+    top = stack[-1]
+    top[5] += size
+    if not top[0]:
+        top[1].append(value)
+        return
+    if top[3] is None:  # this value is a key
+        try:
+            hash(value)
+        except TypeError:
+            raise fail(f"line {_line(event)}: a mapping key must be a scalar, got "
+                       f"{short_repr(value)}") from None
+        if value in top[4]:
+            raise fail(f"line {_line(event)}: duplicate key {short_repr(value)} (first at line "
+                       f"{top[4][value]})")
+        top[4][value] = _line(event)
+        top[3] = (value,)
+        return
+    (key,) = top[3]
+    top[3] = None
+    if key == "<<" and isinstance(key, str):  # merge key: earlier mappings fill missing keys
+        sources = value if isinstance(value, list) else [value]
+        if not all(isinstance(source, dict) for source in sources):
+            raise fail(f"line {_line(event)}: '<<' must merge a mapping or a list of mappings")
+        for source in reversed(sources):
+            top[6].update(source)
+        del top[4][key]
+        return
+    top[1][key] = value
+
+
+def _duplicate_json_key_lines(text: str, object_number: int, key) -> list[int]:
+    """Lines of `key` in the JSON object that closes `object_number`-th (0-based)."""
+    open_objects = []
+    closed = 0
+    line = 1
+    previous_string = None
+    for token in re.finditer(r'"(?:[^"\\]|\\.)*"|[{}\[\]:,]|\n', text):
+        piece = token.group()
+        if piece == "\n":
+            line += 1
+            continue
+        if piece == "{":
+            open_objects.append([])
+        elif piece == "}":
+            keys = open_objects.pop()
+            if closed == object_number:
+                return [n for k, n in keys if k == key]
+            closed += 1
+        elif piece == ":" and previous_string is not None and open_objects:
+            open_objects[-1].append((json.loads(previous_string[0]), previous_string[1]))
+        previous_string = (piece, line + piece.count("\n")) if piece.startswith('"') else None
+        line += piece.count("\n")
+    return []
+
+
+def parse_json(text: str, source, error_type):
+    """A JSON document as plain Python values, refusing duplicate keys and deep nesting.
+
+    Raises:
+      error_type: naming `source`: a syntax error (line, column), a duplicate key (the key and
+        both lines), or nesting deeper than MAX_NESTING.
+    """
+    closed_objects = [0]
+
+    def unique(pairs):
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                lines = _duplicate_json_key_lines(text, closed_objects[0], key)
+                where = (f"line {lines[1]}: duplicate key {short_repr(key)} (first at line "
+                         f"{lines[0]})" if len(lines) >= 2 else f"duplicate key {short_repr(key)}")
+                raise error_type(f"{source}: {where}")
+            seen.add(key)
+        closed_objects[0] += 1
+        return dict(pairs)
+
+    try:
+        data = json.loads(text, object_pairs_hook=unique)
+    except json.JSONDecodeError as e:
+        raise error_type(f"{source}: line {e.lineno}, column {e.colno}: JSON syntax error: "
+                         f"{e.msg}") from None
+    except RecursionError:
+        data = None
+    if data is None or _depth_exceeds(data, MAX_NESTING):
+        if data is not None or _depth_exceeds_text(text, MAX_NESTING):
+            raise error_type(f"{source}: nested too deeply (more than {MAX_NESTING} levels of "
+                             "objects and arrays)")
+    return data
+
+
+def _depth_exceeds(data, limit) -> bool:
+    """True iff `data` nests lists and dicts more than `limit` deep (iterative)."""
+    pending = [(data, 0)]
+    while pending:
+        value, depth = pending.pop()
+        if isinstance(value, (list, dict)):
+            if depth >= limit:
+                return True
+            pending.extend((item, depth + 1) for item in (value.values() if isinstance(value, dict)
+                                                          else value))
+    return False
+
+
+def _depth_exceeds_text(text, limit) -> bool:
+    """True iff the JSON text opens more than `limit` brackets at once (strings skipped)."""
+    depth = 0
+    for token in re.finditer(r'"(?:[^"\\]|\\.)*"|[{}\[\]]', text):
+        piece = token.group()
+        if piece in "{[":
+            depth += 1
+            if depth > limit:
+                return True
+        elif piece in "}]":
+            depth -= 1
+    return False
 
 
 def _unwrap_optional(tp):
@@ -79,21 +387,13 @@ def load_typed_yaml(path, schema, error_type, defaults=None, prepare=None):
         error_type itself on a bad value.
 
     Raises:
-      error_type: unreadable or empty file, YAML syntax error (with its line), unknown key
-        (with its full path), or a value of the wrong type.
+      error_type: unreadable, non-UTF-8 or empty file, YAML syntax error (with its line),
+        duplicate key (both lines), nesting too deep, unknown key (with its full path), or a
+        value of the wrong type.
     """
     path = pathlib.Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise error_type(f"{path}: cannot read file: {e.strerror or e}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(e, "problem", None) or str(e)
-        raise error_type(f"{path}: {where}YAML syntax error: {problem}") from None
+    text = read_text(path, error_type)
+    data = parse_yaml(text, path, error_type)
     if data is None:
         raise error_type(f"{path}: the file is empty")
 

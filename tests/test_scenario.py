@@ -61,3 +61,19 @@ def test_bad_scenarios_name_the_problem(tmp_path, text, expected):
         load_scenario(path)
     assert str(path) in str(info.value)
     assert expected in str(info.value)
+
+
+@pytest.mark.parametrize("content, expected", [
+    (b"world: seed_scene.yaml\nname: caf\xe9\n", ["not UTF-8", "line 2"]),
+    (b"world: seed_scene.yaml\nsimulation: " + b"[" * 5000 + b"]" * 5000 + b"\n", ["nested too deeply"]),
+    (b"world: seed_scene.yaml\ngains:\n  k_p: 1.0\n  k_p: 2.0\n", ["line 4", "duplicate key 'k_p'",
+                                                                  "first at line 3"]),
+])
+def test_hostile_scenario_bytes_name_the_file(tmp_path, content, expected):
+    (tmp_path / "seed_scene.yaml").write_bytes((WORLDS / "seed_scene.yaml").read_bytes())
+    path = tmp_path / "hostile.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    for part in [str(path), *expected]:
+        assert part in str(info.value)

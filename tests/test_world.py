@@ -232,3 +232,48 @@ def test_binary_file_is_unreadable(tmp_path):
 
 def test_world_error_is_a_value_error():
     assert issubclass(WorldError, ValueError)
+
+
+# ----------------------------------------------------------------------------------------------
+# Hostile input: every case ends in a WorldError naming the file (issue 10, "Parsers").
+
+DEEP = 5000
+
+
+@pytest.mark.parametrize("suffix, content, expected", [
+    (".yaml", b"bounds: {min: [0, 0, 0], max: [1, 1, 1]}\n# caf\xe9\n", ["not UTF-8", "line 2", "0xe9"]),
+    (".txt", b"boundary 0 0 0 1 1 1\n\xff\n", ["not UTF-8", "line 2"]),
+    (".yaml", b"[" * DEEP + b"]" * DEEP, ["line 1", "nested too deeply"]),
+    (".yaml", b"- " * DEEP + b"x\n", ["nested too deeply"]),
+    (".json", b"[" * DEEP + b"]" * DEEP, ["nested too deeply"]),
+    (".yaml", b"bounds:\n  min: [0, 0, 0]\n  max: [1, 1, 1]\n  min: [0, 0, 1]\n",
+     ["line 4", "duplicate key 'min'", "first at line 2"]),
+    (".yaml", b"bounds: {min: [0, 0, 0], max: [1, 1, 1]}\nblocks: []\nblocks: []\n",
+     ["line 3", "duplicate key 'blocks'", "first at line 2"]),
+    (".json", b'{"bounds": {"extents": [0, 1, 0, 1, 0, 1]},\n "blocks": [{"extents": [0, 1, 0, 1, 0, 1],\n'
+              b'   "extents": [0, 1, 0, 1, 0, 1]}]}', ["line 3", "duplicate key 'extents'", "first at line 2"]),
+    (".yaml", b"bounds: {min: [0, 0, 0], max: [1, 1, 1], foo: 1}\n", ["key bounds.foo: unknown key"]),
+    (".yaml", b"bounds: {min: [0, 0, 0], max: [1, 1, 1]}\nblocks: [{min: [0, 0, 0], max: [1, 1, 1], c: 1}]\n",
+     ["key blocks[0].c: unknown key"]),
+    (".yaml", b"bounds: {min: [0, 0, 0], max: [1, 1, 1]}\n---\nblocks: []\n", ["second YAML document"]),
+    (".yaml", b"bounds: !!python/object:os.system {min: [0, 0, 0]}\n", ["unsupported tag"]),
+])
+def test_hostile_bytes_name_the_file_and_the_problem(tmp_path, suffix, content, expected):
+    path = tmp_path / f"hostile{suffix}"
+    path.write_bytes(content)
+    with pytest.raises(WorldError) as info:
+        load_world(path)
+    message = str(info.value)
+    assert message.startswith(str(path)) and "\n" not in message
+    for part in expected:
+        assert part in message, f"{part!r} not in {message!r}"
+    assert "key key" not in message
+
+
+def test_unknown_key_is_worded_once(tmp_path):
+    path = tmp_path / "typo.yaml"
+    path.write_text("bounds: {min: [0, 0, 0], max: [1, 1, 1], foo: 1}\n")
+    with pytest.raises(WorldError) as info:
+        load_world(path)
+    message = str(info.value)[len(str(path)):]
+    assert message == ": key bounds.foo: unknown key; expected one of max, min"

@@ -25,15 +25,14 @@ the file, the line (text) or key (YAML, JSON) and what is wrong.
 """
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from drake_quad.errors import WorldError
+from drake_quad.yaml_io import parse_json, parse_yaml, read_text, short_repr
 
 # Colour of a block that does not give one (RGBA, 0-1): a neutral grey.
 DEFAULT_RGBA = (0.6, 0.6, 0.6, 1.0)
@@ -102,14 +101,7 @@ def load_world(path) -> World:
         raise WorldError(
             f"{path}: unknown world file suffix {path.suffix!r}; expected one of .yaml, .yml, .txt, .json"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise WorldError(f"{path}: unreadable world file: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise WorldError(f"{path}: unreadable world file: not UTF-8 text ({exc.reason})") from None
-    except OSError as exc:
-        raise WorldError(f"{path}: unreadable world file: {exc.strerror or exc}") from None
+    text = read_text(path, WorldError, "world file")
     if not text.strip():
         raise WorldError(f"{path}: empty world file")
     return reader(path, text)
@@ -131,20 +123,20 @@ class _BlockSpec:
 def _number(value, file: Path, where: str) -> float:
     """Converts one scalar to a finite float or raises WorldError."""
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise WorldError(f"{file}: {where}: expected a number, got {value!r}")
+        raise WorldError(f"{file}: {where}: expected a number, got {short_repr(value)}")
     try:
         number = float(value)
     except ValueError:
-        raise WorldError(f"{file}: {where}: expected a number, got {value!r}") from None
+        raise WorldError(f"{file}: {where}: expected a number, got {short_repr(value)}") from None
     if not math.isfinite(number):
-        raise WorldError(f"{file}: {where}: non-finite number {value!r}")
+        raise WorldError(f"{file}: {where}: non-finite number {short_repr(value)}")
     return number
 
 
 def _vector(value, count: int, file: Path, where: str) -> np.ndarray:
     """Converts a list of `count` numbers (YAML, JSON) or raises WorldError."""
     if not isinstance(value, (list, tuple)):
-        raise WorldError(f"{file}: {where}: expected a list of {count} numbers, got {value!r}")
+        raise WorldError(f"{file}: {where}: expected a list of {count} numbers, got {short_repr(value)}")
     if len(value) != count:
         raise WorldError(f"{file}: {where}: expected {count} numbers, got {len(value)}")
     return np.array([_number(v, file, f"{where}[{i}]") for i, v in enumerate(value)], dtype=float)
@@ -174,20 +166,27 @@ def _make_world(
                 f"{file}: {bounds_where}: bounds min > max on axis {axis_name} "
                 f"({bounds_min[axis]:g} vs {bounds_max[axis]:g}); the flight volume must have positive size"
             )
+    # Vectorized checks (a world may hold 100,000 blocks); the first offender is reported.
+    lo = np.array([spec.lo for spec in blocks], dtype=float).reshape(-1, 3)
+    hi = np.array([spec.hi for spec in blocks], dtype=float).reshape(-1, 3)
+    inverted = lo > hi
+    if inverted.any():
+        n, axis = np.argwhere(inverted)[0]
+        spec = blocks[n]
+        raise WorldError(
+            f"{file}: {spec.where}: block {spec.name!r} has min > max on axis {'xyz'[axis]} "
+            f"({spec.lo[axis]:g} > {spec.hi[axis]:g})"
+        )
+    outside = np.flatnonzero(np.any(hi < bounds_min, axis=1) | np.any(lo > bounds_max, axis=1))
+    if outside.size:
+        spec = blocks[outside[0]]
+        raise WorldError(
+            f"{file}: {spec.where}: block {spec.name!r} [{_fmt(spec.lo)}] -> [{_fmt(spec.hi)}] lies wholly "
+            f"outside the bounds [{_fmt(bounds_min)}] -> [{_fmt(bounds_max)}]"
+        )
     names: dict[str, str] = {}
     boxes = []
     for spec in blocks:
-        for axis, axis_name in enumerate("xyz"):
-            if spec.lo[axis] > spec.hi[axis]:
-                raise WorldError(
-                    f"{file}: {spec.where}: block {spec.name!r} has min > max on axis {axis_name} "
-                    f"({spec.lo[axis]:g} > {spec.hi[axis]:g})"
-                )
-        if np.any(spec.hi < bounds_min) or np.any(spec.lo > bounds_max):
-            raise WorldError(
-                f"{file}: {spec.where}: block {spec.name!r} [{_fmt(spec.lo)}] -> [{_fmt(spec.hi)}] lies wholly "
-                f"outside the bounds [{_fmt(bounds_min)}] -> [{_fmt(bounds_max)}]"
-            )
         if spec.name in names:
             raise WorldError(
                 f"{file}: {spec.where}: duplicate block name {spec.name!r} (first at {names[spec.name]})"
@@ -239,7 +238,7 @@ def _read_txt(file: Path, text: str) -> World:
         keyword, *tokens = content.split()
         if keyword not in counts:
             raise WorldError(
-                f"{file}: {where}: unknown keyword {keyword!r}; expected one of boundary, block, start, goal"
+                f"{file}: {where}: unknown keyword {short_repr(keyword)}; expected one of boundary, block, start, goal"
             )
         if len(tokens) not in counts[keyword]:
             expected = " or ".join(str(c) for c in counts[keyword])
@@ -309,15 +308,16 @@ def _schema_keys(schema) -> set[str]:
     return {f.name for f in dataclasses.fields(schema)}
 
 
-def _check_mapping(value, schema, file: Path, where: str, required: tuple[str, ...]) -> None:
-    """Checks a raw YAML mapping against a schema's keys before the typed load."""
+def _check_mapping(value, schema, file: Path, key_path: str, required: tuple[str, ...]) -> None:
+    """Checks a raw YAML mapping at `key_path` ("" for the top level) against a schema's keys."""
+    where = f"key {key_path}" if key_path else "top level"
     if not isinstance(value, dict):
-        raise WorldError(f"{file}: {where}: expected a mapping, got {value!r}")
-    unknown = sorted(str(k) for k in value if k not in _schema_keys(schema))
+        raise WorldError(f"{file}: {where}: expected a mapping, got {short_repr(value)}")
+    unknown = [k for k in value if k not in _schema_keys(schema)]
     if unknown:
-        prefix = "" if where == "top level" else f"{where}."
+        key = unknown[0] if isinstance(unknown[0], str) else short_repr(unknown[0])
         raise WorldError(
-            f"{file}: key {prefix}{unknown[0]}: unknown key; expected one of "
+            f"{file}: key {key_path + '.' if key_path else ''}{key}: unknown key; expected one of "
             f"{', '.join(sorted(_schema_keys(schema)))}"
         )
     for key in required:
@@ -326,78 +326,44 @@ def _check_mapping(value, schema, file: Path, where: str, required: tuple[str, .
 
 
 def _read_yaml(file: Path, text: str) -> World:
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise WorldError(f"{file}: {where}YAML syntax error: {problem}") from None
+    # Not pydrake's yaml_load_typed: it takes about 9 s per 10,000 blocks (a 100,000-box world
+    # would take minutes), and this walk checks the same schema (the dataclasses above) with
+    # messages that name the full key path.
+    raw = parse_yaml(text, file, WorldError)
     if raw is None:
         raise WorldError(f"{file}: empty world file (only comments)")
-    # Check the raw structure first so that every message names the full key path.
-    _check_mapping(raw, _YamlWorld, file, "top level", required=())
+    _check_mapping(raw, _YamlWorld, file, "", required=())
     if "bounds" not in raw or raw["bounds"] is None:
         raise WorldError(f"{file}: no boundary: missing required key 'bounds'")
-    _check_mapping(raw["bounds"], _YamlBounds, file, "key bounds", required=("min", "max"))
-    raw_blocks = raw.get("blocks") or []
+    _check_mapping(raw["bounds"], _YamlBounds, file, "bounds", required=("min", "max"))
+    bounds = (_vector(raw["bounds"]["min"], 3, file, "key bounds.min"),
+              _vector(raw["bounds"]["max"], 3, file, "key bounds.max"))
+    raw_blocks = raw.get("blocks")
+    if raw_blocks is None:
+        raw_blocks = []
     if not isinstance(raw_blocks, list):
-        raise WorldError(f"{file}: key blocks: expected a list of blocks, got {raw_blocks!r}")
-    for i, raw_block in enumerate(raw_blocks):
-        _check_mapping(raw_block, _YamlBlock, file, f"key blocks[{i}]", required=("min", "max"))
-
-    _vector(raw["bounds"]["min"], 3, file, "key bounds.min")
-    _vector(raw["bounds"]["max"], 3, file, "key bounds.max")
+        raise WorldError(f"{file}: key blocks: expected a list of blocks, got {short_repr(raw_blocks)}")
+    blocks = []
     for i, raw_block in enumerate(raw_blocks):
         where = f"key blocks[{i}]"
+        _check_mapping(raw_block, _YamlBlock, file, f"blocks[{i}]", required=("min", "max"))
         name = raw_block.get("name", "")
         if not isinstance(name, str):
-            raise WorldError(f"{file}: {where}.name: expected a string, got {name!r}")
-        _vector(raw_block["min"], 3, file, f"{where}.min")
-        _vector(raw_block["max"], 3, file, f"{where}.max")
+            raise WorldError(f"{file}: {where}.name: expected a string, got {short_repr(name)}")
+        name = name or f"block_{i + 1}"
+        lo = _vector(raw_block["min"], 3, file, f"{where}.min")
+        hi = _vector(raw_block["max"], 3, file, f"{where}.max")
+        rgba = DEFAULT_RGBA
         if raw_block.get("rgba") is not None:
-            _check_colour(_vector(raw_block["rgba"], 4, file, f"{where}.rgba"), file, f"{where}.rgba", "0-1", 1.0)
-    for label in ("start", "goal"):
-        if raw.get(label) is not None:
-            _vector(raw[label], 3, file, f"key {label}")
-
-    # The typed load into the schema dataclasses (it also rejects unknown keys and wrong types,
-    # which the walk above has already reported with their full key paths).
-    try:
-        loaded = _load_typed(text)
-    except Exception as exc:  # yaml_load_typed raises RuntimeError, ValueError, TypeError, ...
-        raise WorldError(f"{file}: {type(exc).__name__}: {exc}") from None
-
-    bounds = (np.array(loaded.bounds.min, dtype=float), np.array(loaded.bounds.max, dtype=float))
-    blocks = []
-    for i, block in enumerate(loaded.blocks):
-        name = block.name or f"block_{i + 1}"
-        rgba = DEFAULT_RGBA if block.rgba is None else tuple(float(c) for c in block.rgba)
-        blocks.append(
-            _BlockSpec(
-                name,
-                np.array(block.min, dtype=float),
-                np.array(block.max, dtype=float),
-                rgba,
-                f"key blocks[{i}] ({name})",
-            )
-        )
+            colour = _vector(raw_block["rgba"], 4, file, f"{where}.rgba")
+            _check_colour(colour, file, f"{where}.rgba", "0-1", 1.0)
+            rgba = tuple(float(c) for c in colour)
+        blocks.append(_BlockSpec(name, lo, hi, rgba, f"{where} ({name})"))
     points = {}
     for label in ("start", "goal"):
-        value = getattr(loaded, label)
-        if value is not None:
-            points[label] = (np.array(value, dtype=float), f"key {label}")
+        if raw.get(label) is not None:
+            points[label] = (_vector(raw[label], 3, file, f"key {label}"), f"key {label}")
     return _make_world(file, bounds, "key bounds", blocks, points.get("start"), points.get("goal"))
-
-
-def _load_typed(text: str) -> _YamlWorld:
-    """Loads YAML world text into the schema dataclasses (rejects unknown keys).
-
-    The schema annotations must be real types (no `from __future__ import annotations` here).
-    """
-    from pydrake.common.yaml import yaml_load_typed
-
-    return yaml_load_typed(schema=_YamlWorld, data=text)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -414,10 +380,7 @@ def _extents(value, file: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _read_json(file: Path, text: str) -> World:
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise WorldError(f"{file}: line {exc.lineno}, column {exc.colno}: JSON syntax error: {exc.msg}") from None
+    raw = parse_json(text, file, WorldError)
     if not isinstance(raw, dict):
         raise WorldError(f"{file}: top level: expected a JSON object, got {type(raw).__name__}")
     for key in raw:
@@ -434,12 +397,12 @@ def _read_json(file: Path, text: str) -> World:
     bounds = _extents(raw_bounds["extents"], file, "key bounds.extents")
     raw_blocks = raw.get("blocks", [])
     if not isinstance(raw_blocks, list):
-        raise WorldError(f"{file}: key blocks: expected a list of blocks, got {raw_blocks!r}")
+        raise WorldError(f"{file}: key blocks: expected a list of blocks, got {short_repr(raw_blocks)}")
     blocks = []
     for i, raw_block in enumerate(raw_blocks):
         where = f"key blocks[{i}]"
         if not isinstance(raw_block, dict):
-            raise WorldError(f"{file}: {where}: expected an object, got {raw_block!r}")
+            raise WorldError(f"{file}: {where}: expected an object, got {short_repr(raw_block)}")
         for key in raw_block:
             if key not in _JSON_BLOCK_KEYS:
                 raise WorldError(
@@ -450,7 +413,7 @@ def _read_json(file: Path, text: str) -> World:
         lo, hi = _extents(raw_block["extents"], file, f"{where}.extents")
         name = raw_block.get("name", f"block_{i + 1}")
         if not isinstance(name, str) or not name:
-            raise WorldError(f"{file}: {where}.name: expected a non-empty string, got {name!r}")
+            raise WorldError(f"{file}: {where}.name: expected a non-empty string, got {short_repr(name)}")
         rgba = DEFAULT_RGBA
         if raw_block.get("color") is not None:
             rgb = _vector(raw_block["color"], 3, file, f"{where}.color")

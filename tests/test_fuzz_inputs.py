@@ -1,0 +1,95 @@
+"""Mutated copies of every bundled world and scenario: the loaders return a valid object or
+raise the project's own error naming the file, never anything else.
+
+Mutations are byte flips, deletions, swaps of two spans and duplications of a span, one to
+four per example, on the file's bytes (so non-UTF-8 text, broken syntax, duplicate keys and
+odd numbers all occur).
+"""
+
+import math
+import shutil
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drake_quad.errors import DrakeQuadError
+from drake_quad.planning.world import World, load_world
+from drake_quad.resources import bundled_files
+from drake_quad.simulation.scenario import Scenario, load_scenario
+
+# Examples per run (the issue asks for at least 500); derandomized, so every run tries the same.
+EXAMPLES = 500
+# Files too large to mutate quickly are left out (bytes); every bundled file is smaller today.
+MAX_FILE_BYTES = 200_000
+
+FILES = {name: path.read_bytes() for name, path in bundled_files().items()
+         if path.stat().st_size <= MAX_FILE_BYTES}
+SCENARIOS = sorted(name for name, data in FILES.items() if data.startswith(b"#") and b"\nworld:" in data
+                   or data.startswith(b"world:"))
+
+
+def _mutate(data: bytes, operations) -> bytes:
+    data = bytearray(data)
+    for kind, a, b, value in operations:
+        n = len(data)
+        if n == 0:
+            break
+        i, j = sorted((a % n, b % n))
+        if kind == "flip":
+            data[i] ^= value
+        elif kind == "delete":
+            del data[i:j + 1]
+        elif kind == "swap":
+            first, second = data[i:i + (j - i) // 2], data[i + (j - i) // 2:j]
+            data[i:j] = second + first
+        else:  # duplicate
+            data[i:i] = data[i:j][:256]
+    return bytes(data)
+
+
+OPERATION = st.tuples(st.sampled_from(("flip", "delete", "swap", "duplicate")),
+                      st.integers(0, 2**31), st.integers(0, 2**31), st.integers(1, 255))
+
+
+def _assert_valid_world(world: World):
+    assert np.all(np.isfinite(world.bounds_min)) and np.all(np.isfinite(world.bounds_max))
+    assert np.all(world.bounds_min < world.bounds_max)
+    lo, hi = world.box_arrays()
+    assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)
+    for point in (world.start, world.goal):
+        if point is not None:
+            assert point.shape == (3,) and np.all(np.isfinite(point))
+            assert np.all(point >= world.bounds_min) and np.all(point <= world.bounds_max)
+
+
+def _assert_valid_scenario(scenario: Scenario):
+    for point in (scenario.start, scenario.goal):
+        if point is not None:
+            assert len(point) == 3 and all(math.isfinite(v) for v in point)
+    assert scenario.world and scenario.name
+    assert scenario.simulation.max_step_s > 0 and math.isfinite(scenario.simulation.max_step_s)
+
+
+def test_scenarios_are_found():
+    assert {"seed_case1.yaml", "seed_case2.yaml"} <= set(SCENARIOS)
+
+
+@settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(name=st.sampled_from(sorted(FILES)), operations=st.lists(OPERATION, min_size=1, max_size=4))
+def test_mutated_inputs_load_or_raise_our_error(tmp_path, name, operations):
+    for world_name in ("seed_scene.yaml",):  # what the scenarios name
+        if not (tmp_path / world_name).exists():
+            shutil.copy(bundled_files()[world_name], tmp_path / world_name)
+    path = tmp_path / f"mutated_{name}"
+    path.write_bytes(_mutate(FILES[name], operations))
+    loader, check = ((load_scenario, _assert_valid_scenario) if name in SCENARIOS
+                     else (load_world, _assert_valid_world))
+    try:
+        result = loader(path)
+    except DrakeQuadError as e:
+        assert path.name in str(e), f"the error does not name the file: {e}"
+        assert "\n" not in str(e), f"a one-line message expected: {e!r}"
+        return
+    check(result)
