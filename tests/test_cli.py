@@ -23,7 +23,9 @@ FLIGHT_KEYS_V1 = {"sim_duration_s", "planned_duration_s", "wall_time_s", "realti
                   "max_position_error_after_transient_m", "max_attitude_error",
                   "max_attitude_error_after_transient", "final_position_error_m", "reached_goal",
                   "collided", "collision", "min_clearance_m", "rotor_thrust_min_N",
-                  "rotor_thrust_max_N", "saturated_samples", "estimate_forces",
+                  "rotor_thrust_max_N", "saturated_samples", "saturated_samples_after_transient",
+                  "allocation_yaw_reduced_samples", "allocation_roll_pitch_scaled_samples",
+                  "allocation_thrust_clipped_samples", "estimate_forces",
                   "force_estimate_settling_s", "force_estimate_error_N", "pulses"}
 INTEGRATOR_KEYS_V1 = {"name", "target_accuracy", "max_step_s", "steps", "derivative_evaluations"}
 PULSE_KEYS_V1 = {"t_start_s", "t_end_s", "force_W_N", "peak_position_error_m", "recovery_s",

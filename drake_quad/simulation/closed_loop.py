@@ -8,6 +8,11 @@ here, so the wiring exists once:
   controller.rotor_thrusts --------------------------> QuadrotorPlant.rotor_thrusts
   external_force (an OutputPort, 3, N, W; optional) -> QuadrotorPlant.external_force
 
+A vehicle with rotor limits or a motor lag gets its actuators between controller and plant:
+  controller.rotor_thrusts -> PrioritizedAllocation (drake_quad.control.allocation, with limits)
+    -> RotorDynamics (drake_quad.simulation.rotors) -> QuadrotorPlant.rotor_thrusts
+An unlimited vehicle without lag (the study's) is wired directly, as above.
+
 Only the ports of drake_quad.control.base.Controller are used, so a controller added to the
 registry flies here unchanged. `add_reference` builds the usual desired signal: a
 TrajectorySource of the planned position (through snap) joined with a yaw reference.
@@ -18,8 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, TrajectorySource
 
+from drake_quad.control.allocation import PrioritizedAllocation
 from drake_quad.control.base import DESIRED_SIZE, Controller
 from drake_quad.simulation.plant import QuadrotorPlant
+from drake_quad.simulation.rotors import RotorDynamics
 from drake_quad.vehicle import VehicleParams
 
 # Entries of the desired vector that come from the position trajectory (p, v, a, jerk, snap).
@@ -34,6 +41,16 @@ class ClosedLoop:
     plant: QuadrotorPlant
     # The controller (a drake_quad.control.base.Controller), now in the builder.
     controller: Controller
+    # The allocation (vehicles with rotor limits) and rotor dynamics (limits or lag), or None.
+    allocation: PrioritizedAllocation | None = None
+    rotors: RotorDynamics | None = None
+
+    @property
+    def rotor_thrusts(self):
+        """The OutputPort (4, N) of the thrusts acting on the plant."""
+        if self.rotors is not None:
+            return self.rotors.get_rotor_thrusts_output_port()
+        return self.controller.get_rotor_thrusts_output_port()
 
 
 def add_closed_loop(*, builder, plant_vehicle: VehicleParams, controller: Controller, desired=None,
@@ -60,12 +77,22 @@ def add_closed_loop(*, builder, plant_vehicle: VehicleParams, controller: Contro
     plant = builder.AddNamedSystem(plant_name, QuadrotorPlant(params=plant_vehicle))
     builder.AddNamedSystem(controller_name, controller)
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
+    command = controller.get_rotor_thrusts_output_port()
+    allocation = rotors = None
+    if plant_vehicle.has_thrust_limits:
+        allocation = builder.AddNamedSystem("allocation", PrioritizedAllocation(vehicle=plant_vehicle))
+        builder.Connect(command, allocation.get_rotor_thrust_commands_input_port())
+        command = allocation.get_rotor_thrusts_output_port()
+    if plant_vehicle.has_thrust_limits or plant_vehicle.motor_time_constant_s > 0.0:
+        rotors = builder.AddNamedSystem("rotors", RotorDynamics(vehicle=plant_vehicle))
+        builder.Connect(command, rotors.get_rotor_thrust_commands_input_port())
+        command = rotors.get_rotor_thrusts_output_port()
+    builder.Connect(command, plant.get_rotor_thrusts_input_port())
     if desired is not None:
         builder.Connect(desired, controller.get_desired_input_port())
     if external_force is not None:
         builder.Connect(external_force, plant.get_external_force_input_port())
-    return ClosedLoop(plant=plant, controller=controller)
+    return ClosedLoop(plant=plant, controller=controller, allocation=allocation, rotors=rotors)
 
 
 def add_reference(*, builder, position_trajectory=None, hover_point_W_m=None, yaw_rad: float = 0.0,

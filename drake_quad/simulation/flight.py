@@ -6,6 +6,8 @@ The Diagram (see diagrams/diagram_graph.py for a picture):
   ConstantVectorSource (psi_d, 0, 0) ----------- Multiplexer --+--> controller.desired
   QuadrotorPlant.state ---------------------------------------------> controller.state
   controller.rotor_thrusts -----------------------------------------> QuadrotorPlant.rotor_thrusts
+    (through PrioritizedAllocation and RotorDynamics for a vehicle with rotor limits or lag,
+    drake_quad.simulation.closed_loop)
   ExternalForceInjector.external_force -----------------------------> QuadrotorPlant.external_force
 
 With `estimate_forces` (SE(3) controller only) a ForceEstimator ("force_estimator") reads
@@ -113,8 +115,11 @@ def build_flight_diagram(scenario, plan, *, controller_vehicle=None) -> FlightDi
     logged = [("state", plant.get_state_output_port()),
               ("desired", desired),
               ("attitude_error", controller.get_attitude_error_output_port()),
-              ("rotor_thrusts", controller.get_rotor_thrusts_output_port()),
+              ("rotor_thrusts", loop.rotor_thrusts),
+              ("rotor_thrust_commands", controller.get_rotor_thrusts_output_port()),
               ("external_force", forces.get_external_force_output_port())]
+    if loop.allocation is not None:
+        logged.append(("allocation_status", loop.allocation.get_allocation_status_output_port()))
 
     estimator = None
     if scenario.estimate_forces:
@@ -251,12 +256,16 @@ def _read_log(flight: FlightDiagram, root_context) -> FlightLog:
     thrusts = data("rotor_thrusts")[1]
     force = data("external_force")[1]
     estimate = data("external_force_estimate")[1] if "external_force_estimate" in flight.loggers else None
-    n = min(n, len(desired), len(attitude_error), len(thrusts), len(force),
-            len(estimate) if estimate is not None else n)
+    commands = data("rotor_thrust_commands")[1]
+    status = data("allocation_status")[1] if "allocation_status" in flight.loggers else None
+    n = min(n, len(desired), len(attitude_error), len(thrusts), len(force), len(commands),
+            len(estimate) if estimate is not None else n, len(status) if status is not None else n)
     return FlightLog(t_s=t[:n], state=state[:n], desired=desired[:n],
                      attitude_error=attitude_error[:n, 0], rotor_thrusts_N=thrusts[:n],
                      external_force_W_N=force[:n],
-                     external_force_estimate_W_N=None if estimate is None else estimate[:n])
+                     external_force_estimate_W_N=None if estimate is None else estimate[:n],
+                     rotor_thrust_commands_N=commands[:n],
+                     allocation_status=None if status is None else status[:n])
 
 
 def _progress_printer(total_s):

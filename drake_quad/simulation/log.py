@@ -20,13 +20,18 @@ class FlightLog:
     desired: np.ndarray
     # Attitude error Psi = 1/2 tr(I - R_des^T R) (N,), dimensionless, in [0, 2].
     attitude_error: np.ndarray
-    # Commanded rotor thrusts after saturation (N x 4), newtons.
+    # Rotor thrusts acting on the vehicle (N x 4), newtons: after allocation, saturation and lag.
     rotor_thrusts_N: np.ndarray
     # External force acting on the vehicle (N x 3), newtons, world frame.
     external_force_W_N: np.ndarray
     # The controller's external-force estimate f_ext_hat_W (N x 3), newtons, world frame; None
     # when the flight ran without a force estimator.
     external_force_estimate_W_N: np.ndarray | None = None
+    # The controller's rotor thrust commands before allocation and saturation (N x 4), newtons.
+    rotor_thrust_commands_N: np.ndarray | None = None
+    # Prioritized allocation status (N x 3): [roll/pitch scale, yaw scale, thrust clipped]
+    # (drake_quad.control.allocation); None for a vehicle without rotor limits.
+    allocation_status: np.ndarray | None = None
 
     @property
     def position_W_m(self) -> np.ndarray:

@@ -108,8 +108,15 @@ class FlightMetrics:
     # Extreme rotor thrusts as applied (clipped to the vehicle's limits) (N).
     rotor_thrust_min_N: float
     rotor_thrust_max_N: float
-    # Logged samples with a rotor at its lower or upper thrust limit (count).
+    # Logged samples whose rotor thrust command reaches a rotor's lower or upper limit (count),
+    # over the run and after the transient.
     saturated_samples: int
+    saturated_samples_after_transient: int
+    # Logged samples where the prioritized allocation gave up part of the yaw moment, scaled
+    # the roll/pitch moments, or clipped the collective thrust (drake_quad.control.allocation).
+    allocation_yaw_reduced_samples: int
+    allocation_roll_pitch_scaled_samples: int
+    allocation_thrust_clipped_samples: int
     # The force estimator fed the controller.
     estimate_forces: bool
     # The estimator's 2% settling time (s); None without estimator.
@@ -209,12 +216,14 @@ def flight_metrics(log: FlightLog, *, scenario, plan, world, collision: Collisio
     goal = np.asarray(plan.goal, dtype=float)
     final_error = float(np.linalg.norm(log.position_W_m[-1] - goal))
     thrusts = log.rotor_thrusts_N
+    commands = log.rotor_thrust_commands_N if log.rotor_thrust_commands_N is not None else thrusts
     vehicle = scenario.vehicle
     saturated = np.zeros(len(thrusts), dtype=bool)
     if vehicle.rotor_thrust_min_N is not None:
-        saturated |= np.any(thrusts <= vehicle.rotor_thrust_min_N, axis=1)
+        saturated |= np.any(commands <= vehicle.rotor_thrust_min_N, axis=1)
     if vehicle.rotor_thrust_max_N is not None:
-        saturated |= np.any(thrusts >= vehicle.rotor_thrust_max_N, axis=1)
+        saturated |= np.any(commands >= vehicle.rotor_thrust_max_N, axis=1)
+    status = log.allocation_status if log.allocation_status is not None else np.ones((len(thrusts), 3)) * [1, 1, 0]
 
     def max_or_none(values):
         return float(values.max()) if len(values) else None
@@ -243,6 +252,10 @@ def flight_metrics(log: FlightLog, *, scenario, plan, world, collision: Collisio
         rotor_thrust_min_N=float(thrusts.min()),
         rotor_thrust_max_N=float(thrusts.max()),
         saturated_samples=int(saturated.sum()),
+        saturated_samples_after_transient=int(saturated[after].sum()),
+        allocation_yaw_reduced_samples=int(np.count_nonzero(status[:, 1] < 1.0)),
+        allocation_roll_pitch_scaled_samples=int(np.count_nonzero(status[:, 0] < 1.0)),
+        allocation_thrust_clipped_samples=int(np.count_nonzero(status[:, 2] > 0.0)),
         estimate_forces=bool(scenario.estimate_forces),
         force_estimate_settling_s=settling_s,
         force_estimate_error_N=max(known_errors_N) if known_errors_N else None,

@@ -1,0 +1,114 @@
+"""Prioritized control allocation: rotor thrusts within their limits that keep what matters most.
+
+When the collective thrust u1 and body moments M_B a controller demands need rotor thrusts
+outside [min, max], clipping each rotor on its own changes all four components of the wrench at
+once, roll and pitch included, and a quadrotor that loses roll/pitch authority loses its
+position. The allocation here, as PX4's mixer desaturation does (PX4 Autopilot,
+src/lib/mixer_module, "MultirotorMixer": yaw is reduced first), keeps in order of priority
+  1. the collective thrust u1 (clipped only if 4 min <= u1 <= 4 max fails),
+  2. the roll and pitch moments M_x, M_y, scaled by the largest lambda in [0, 1] that fits,
+  3. the yaw moment M_z, scaled by the largest mu in [0, 1] that fits (0 once roll/pitch is scaled).
+With f = B^-1 [u1, M_x, M_y, M_z] (B the mixer, drake_quad.vehicle), the thrusts are
+  f = u1 / 4 + lambda B^-1 [0, M_x, M_y, 0] + mu B^-1 [0, 0, 0, M_z],
+each scale the largest for which every rotor stays in [min, max] (per rotor a linear bound).
+Within the limits the result is B^-1 [u1, M_B] exactly, so an unsaturated flight is unchanged.
+"""
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix, mixer_matrix
+
+# Entries of the allocation_status output.
+STATUS_SIZE = 3  # [lambda (roll/pitch scale), mu (yaw scale), thrust clipped (0 or 1)]
+
+
+def _largest_scale(base, direction, low, high):
+    """Largest s in [0, 1] with low <= base + s direction <= high for all four rotors."""
+    scale = 1.0
+    for b, d in zip(base, direction):
+        if d > 0.0 and b + d > high:
+            scale = min(scale, max(0.0, (high - b) / d))
+        elif d < 0.0 and b + d < low:
+            scale = min(scale, max(0.0, (low - b) / d))
+    return scale
+
+
+def allocate(rotor_thrust_commands_N, *, mixer, inverse_mixer, low_N, high_N):
+    """The prioritized allocation of the module docstring.
+
+    Args:
+        rotor_thrust_commands_N: the controller's rotor thrusts (4,) N, i.e. B^-1 [u1, M_B].
+        mixer, inverse_mixer: B and B^-1 (4x4, nested sequences or arrays).
+        low_N, high_N: each rotor's thrust limits (N); -inf / inf for none.
+
+    Returns:
+        (rotor thrusts (4 floats, N) within [low_N, high_N], lambda, mu, thrust_clipped).
+    """
+    command = [float(v) for v in rotor_thrust_commands_N]
+    u1, M_x, M_y, M_z = (sum(row[j] * command[j] for j in range(4)) for row in mixer)
+    u1_limited = min(max(u1, 4.0 * low_N), 4.0 * high_N)
+    clipped = u1_limited != u1
+    base = [0.25 * u1_limited] * 4
+    roll_pitch = [row[1] * M_x + row[2] * M_y for row in inverse_mixer]
+    lam = _largest_scale(base, roll_pitch, low_N, high_N)
+    with_roll_pitch = [b + lam * d for b, d in zip(base, roll_pitch)]
+    yaw = [row[3] * M_z for row in inverse_mixer]
+    mu = _largest_scale(with_roll_pitch, yaw, low_N, high_N) if lam == 1.0 else 0.0
+    thrusts = [min(max(b + mu * d, low_N), high_N) for b, d in zip(with_roll_pitch, yaw)]
+    return thrusts, lam, mu, clipped
+
+
+class PrioritizedAllocation(LeafSystem):
+    """Rotor thrust commands -> thrusts within the rotor limits, by priority (module docstring).
+
+    .. pydrake_system::
+
+        name: PrioritizedAllocation
+        input_ports:
+        - rotor_thrust_commands
+        output_ports:
+        - rotor_thrusts
+        - allocation_status
+
+    rotor_thrust_commands (4, N): the controller's rotor_thrusts (B^-1 [u1, M_B], unlimited).
+    rotor_thrusts (4, N): within [rotor_thrust_min_N, rotor_thrust_max_N] of the vehicle.
+    allocation_status (3): [lambda, mu, thrust clipped]: roll/pitch scale and yaw scale in
+    [0, 1] (1: kept whole), and 1.0 when the collective thrust itself was clipped.
+    """
+
+    def __init__(self, *, vehicle: VehicleParams):
+        super().__init__()
+        vehicle.validate()
+        self._mixer = tuple(tuple(row) for row in mixer_matrix(vehicle).tolist())
+        self._inverse_mixer = tuple(tuple(row) for row in inverse_mixer_matrix(vehicle).tolist())
+        self._low = -math.inf if vehicle.rotor_thrust_min_N is None else float(vehicle.rotor_thrust_min_N)
+        self._high = math.inf if vehicle.rotor_thrust_max_N is None else float(vehicle.rotor_thrust_max_N)
+        self._command_port = self.DeclareVectorInputPort("rotor_thrust_commands", 4)
+        self._thrusts_port = self.DeclareVectorOutputPort(
+            "rotor_thrusts", 4, self.CalcRotorThrusts, prerequisites_of_calc={self._command_port.ticket()})
+        self._status_port = self.DeclareVectorOutputPort(
+            "allocation_status", STATUS_SIZE, self.CalcAllocationStatus,
+            prerequisites_of_calc={self._command_port.ticket()})
+
+    def get_rotor_thrust_commands_input_port(self):
+        return self._command_port
+
+    def get_rotor_thrusts_output_port(self):
+        return self._thrusts_port
+
+    def get_allocation_status_output_port(self):
+        return self._status_port
+
+    def _allocate(self, context):
+        return allocate(self._command_port.Eval(context), mixer=self._mixer, inverse_mixer=self._inverse_mixer,
+                        low_N=self._low, high_N=self._high)
+
+    def CalcRotorThrusts(self, context, output: BasicVector):
+        output.SetFromVector(self._allocate(context)[0])
+
+    def CalcAllocationStatus(self, context, output: BasicVector):
+        _, lam, mu, clipped = self._allocate(context)
+        output.SetFromVector(np.array([lam, mu, 1.0 if clipped else 0.0]))
