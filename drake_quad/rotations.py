@@ -2,12 +2,16 @@
 
 The state stores the roll phi, pitch theta and yaw psi (radians) of body frame B in world
 frame W as R_WB = Rz(psi) Rx(phi) Ry(theta) (Mellinger and Kumar 2011, eq. 2). The functions
-here use plain float arithmetic: they run inside LeafSystem calc methods, where numpy's
-per-call overhead on 3-vectors dominates.
+here use plain float arithmetic on scalars. rotation_rows_from_euler_zxy and wrap_angle are
+numba functions: the control kernels (drake_quad.control) call them, and Python may too.
+numba's cache (cache=True) tracks only the source file of the function it compiled, so after
+editing those two, delete the control modules' __pycache__ (or touch their files) so the
+kernels are recompiled with the change.
 """
 
 import math
 
+import numba
 import numpy as np
 
 # Below this norm of a direction vector (same unit as the vector) the direction is undefined;
@@ -20,6 +24,7 @@ def rotation_from_euler_zxy(phi: float, theta: float, psi: float) -> np.ndarray:
     return np.array(rotation_rows_from_euler_zxy(phi, theta, psi))
 
 
+@numba.njit(cache=True)
 def rotation_rows_from_euler_zxy(phi: float, theta: float, psi: float):
     """Returns R_WB = Rz(psi) Rx(phi) Ry(theta) as a tuple of three row tuples of floats."""
     cphi, sphi = math.cos(phi), math.sin(phi)
@@ -41,6 +46,7 @@ def euler_zxy_from_rotation(R_WB: np.ndarray) -> np.ndarray:
     return np.array([phi, theta, psi])
 
 
+@numba.njit(cache=True)
 def wrap_angle(angle: float) -> float:
     """Maps an angle (rad) to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi

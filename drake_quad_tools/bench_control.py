@@ -5,13 +5,22 @@ import time
 
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_quad.control.backstepping import BacksteppingController, _backstepping_terms
+import numpy as np
+
+from drake_quad.control.backstepping import (
+    BacksteppingController,
+    BacksteppingGains,
+    backstepping_control,
+    backstepping_parameters,
+)
 from drake_quad.control.feedback_linearization import (
     FeedbackLinearizationController,
-    _feedback_linearization_terms,
+    FeedbackLinearizationGains,
+    feedback_linearization_control,
+    feedback_linearization_parameters,
 )
 from drake_quad.control.force_estimator import ForceEstimator
-from drake_quad.control.se3 import Se3Controller, _se3_terms
+from drake_quad.control.se3 import FORCE_ESTIMATE_SIZE, Se3Controller, Se3Gains, se3_control, se3_parameters
 from drake_quad.simulation.plant import QuadrotorPlant
 from drake_quad.vehicle import STATE_SIZE, VehicleParams
 from drake_quad_tools.controller_timing import (
@@ -86,8 +95,10 @@ def benchmark_controller(*, calls: int = 2000, seed: int = 0) -> dict:
     vehicle = VehicleParams()
     controller = Se3Controller(vehicle=vehicle)
     states, desired = random_controller_inputs(calls, seed)
+    params = se3_parameters(vehicle, Se3Gains())[np.newaxis]
+    no_estimate, thrusts, psi = np.zeros((1, FORCE_ESTIMATE_SIZE)), np.zeros((1, 4)), np.zeros(1)
     result = time_controller_calls(controller, states, desired,
-                                   lambda s, d: _se3_terms(s, d, *controller._constants),
+                                   lambda s, d: se3_control(s, d, no_estimate, params, thrusts, psi),
                                    lambda context: None)
     result.update(time_closed_loop_hover(Se3Controller(vehicle=vehicle), vehicle))
     return result
@@ -97,7 +108,7 @@ def benchmark_feedback_linearization(*, calls: int = 2000, seed: int = 0) -> dic
     """Measures the control law's cost (microseconds per call) at seeded random states.
 
     Returns:
-        dict with calls, law_us (the pure float law), calc_us (one Drake evaluation of the
+        dict with calls, law_us (the kernel alone), calc_us (one Drake evaluation of the
         rotor_thrusts output after an input change, the input change's own cost subtracted),
         derivatives_after_thrusts_us (the thrust-state derivatives, served from the cache),
         attitude_error_us (the attitude_error output), and the hover_* numbers of
@@ -107,9 +118,11 @@ def benchmark_feedback_linearization(*, calls: int = 2000, seed: int = 0) -> dic
     controller = FeedbackLinearizationController(vehicle=vehicle)
     states, desired = random_controller_inputs(calls, seed)
     thrust_state = [vehicle.mass_kg * vehicle.gravity_m_s2, 0.3]
+    params = feedback_linearization_parameters(vehicle, FeedbackLinearizationGains())[np.newaxis]
+    controller_state, thrusts, derivative = np.array([thrust_state]), np.zeros((1, 4)), np.zeros((1, 2))
     result = time_controller_calls(
         controller, states, desired,
-        lambda s, d: _feedback_linearization_terms(s, d, thrust_state, *controller._constants),
+        lambda s, d: feedback_linearization_control(s, d, controller_state, params, thrusts, derivative),
         lambda ctx: controller.set_thrust_state(ctx, thrust_N=thrust_state[0],
                                                 thrust_rate_N_per_s=thrust_state[1]))
     result.update(time_closed_loop_hover(FeedbackLinearizationController(vehicle=vehicle), vehicle))
@@ -126,8 +139,11 @@ def benchmark_backstepping(*, calls: int = 2000, seed: int = 0) -> dict:
     controller = BacksteppingController(vehicle=vehicle)
     states, desired = random_controller_inputs(calls, seed)
     chi = [0.01, -0.02, 0.03, 0.001, -0.002, 0.003]
-    result = time_controller_calls(controller, states, desired,
-                                   lambda s, d: _backstepping_terms(s, d, chi, *controller._constants),
+    params = backstepping_parameters(vehicle, BacksteppingGains())[np.newaxis]
+    chi_row, thrusts, chi_dot, thrust_vector = np.array([chi]), np.zeros((1, 4)), np.zeros((1, 6)), np.zeros((1, 3))
+    result = time_controller_calls(
+        controller, states, desired,
+        lambda s, d: backstepping_control(s, d, chi_row, params, thrusts, chi_dot, thrust_vector),
                                    lambda ctx: controller.set_integral_state(ctx, chi))
     result.update(time_closed_loop_hover(BacksteppingController(vehicle=vehicle), vehicle))
     return result

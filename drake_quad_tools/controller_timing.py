@@ -35,25 +35,28 @@ def random_controller_inputs(calls: int, seed: int) -> tuple:
 
 
 def time_controller_calls(controller, states, desired, law, set_state) -> dict:
-    """Times a control law on float lists and the controller's Drake evaluations.
+    """Times a control law's kernel alone and the controller's Drake evaluations.
 
     Args:
         controller: a controller LeafSystem (with or without continuous state).
         states, desired: (calls, 12) and (calls, 18) inputs (random_controller_inputs).
-        law: law(state_list, desired_list), the controller's float law at a fixed internal state.
+        law: law(state (1, 12), desired (1, 18)), the controller's kernel at a batch of one and
+            a fixed internal state.
         set_state: set_state(context) writes that internal state into the controller's context
             (a no-op for a stateless controller).
 
     Returns:
-        dict with calls, law_us (the float law alone), calc_us (one evaluation of
+        dict with calls, law_us (the kernel alone), calc_us (one evaluation of
         rotor_thrusts after an input change, the input change's own cost subtracted),
         derivatives_after_thrusts_us (the controller-state derivatives right after) and
         attitude_error_us (the attitude_error output), all in microseconds per call.
     """
     calls = len(states)
-    state_lists, desired_lists = states.tolist(), desired.tolist()
+    state_rows = [states[i:i + 1] for i in range(calls)]
+    desired_rows = [desired[i:i + 1] for i in range(calls)]
+    law(state_rows[0], desired_rows[0])  # numba: compile or load from the cache first
     start = time.perf_counter()
-    for s, d in zip(state_lists, desired_lists):
+    for s, d in zip(state_rows, desired_rows):
         law(s, d)
     law_us = (time.perf_counter() - start) / calls * 1e6
 

@@ -50,21 +50,28 @@ attitude: z_B,des = F/|F| and Z-X-Y yaw psi_d (the seed's construction from z_B,
 x_C = (c psi_d, s psi_d, 0)); this equals Rz(psi_d) Rx(phi_d) Ry(theta_d) when psi = psi_d.
 
 Angles are Z-X-Y (drake_quad.rotations), the paper's are Z-Y-X; the yaw error is wrapped to
-[-pi, pi). The hot path uses plain float arithmetic (no numpy on 3-vectors).
+[-pi, pi). The law is the kernel backstepping_control (numba, a batch of N vehicles per call,
+scalar arithmetic inside); the LeafSystem is a thin wrapper at N = 1.
 """
 
 import dataclasses
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, ValueProducer
+from pydrake.systems.framework import BasicVector
 
-from drake_quad.control.base import Controller
+from drake_quad.control.base import (
+    INVERSE_MIXER_NAMES,
+    INVERSE_MIXER_SIZE,
+    Controller,
+    inverse_mixer_parameters,
+    write_rotor_thrusts,
+)
 from drake_quad.errors import ControllerSingularityError, EulerSingularityError
 from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
-from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix
+from drake_quad.vehicle import VehicleParams
 
 # |cos(phi)| below which the Euler-rate map counts as singular (as in plant.py).
 _EULER_SINGULARITY_COS = 1e-6
@@ -138,23 +145,40 @@ def _check_gains(gains: BacksteppingGains) -> None:
 
 
 def _channel(c1, c2, lam):
-    """(c1, lambda, k_e1 = 1 - c1^2 + lambda, k_e2 = c1 + c2, k_chi = c1 lambda) of (BS); c2
+    """[c1, lambda, k_e1 = 1 - c1^2 + lambda, k_e2 = c1 + c2, k_chi = c1 lambda] of (BS); c2
     enters the law only through k_e2."""
-    return (c1, lam, 1.0 - c1 * c1 + lam, c1 + c2, c1 * lam)
+    return [c1, lam, 1.0 - c1 * c1 + lam, c1 + c2, c1 * lam]
 
 
-def _law_constants(vehicle: VehicleParams, gains: BacksteppingGains) -> tuple:
+# Layout of one row of backstepping_control's params (backstepping_parameters builds it): the
+# vehicle model, per channel (position, altitude, attitude, yaw) the five numbers of _channel,
+# the tilt floor, then the inverse mixer row by row.
+BACKSTEPPING_PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "I_xx_kg_m2", "I_yy_kg_m2", "I_zz_kg_m2") + tuple(
+    f"{channel}_{term}" for channel in ("position", "altitude", "attitude", "yaw")
+    for term in ("c1", "lambda", "k_e1", "k_e2", "k_chi")) + ("min_tilt_cosine",) + INVERSE_MIXER_NAMES
+BACKSTEPPING_PARAMETER_SIZE = len(BACKSTEPPING_PARAMETER_NAMES)
+_MIXER_OFFSET = BACKSTEPPING_PARAMETER_SIZE - INVERSE_MIXER_SIZE
+# backstepping_terms' status: defined, at the Z-X-Y singularity, no desired roll.
+BACKSTEPPING_OK = 0
+BACKSTEPPING_EULER_SINGULARITY = 1
+BACKSTEPPING_UNDEFINED_ROLL = 2
+
+
+def backstepping_parameters(vehicle: VehicleParams, gains: BacksteppingGains) -> np.ndarray:
+    """One row (BACKSTEPPING_PARAMETER_SIZE,) of backstepping_control's params."""
     vehicle.validate()
     _check_gains(gains)
     I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
-    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), I_xx, I_yy, I_zz,
-            _channel(gains.position_c1_per_s, gains.position_c2_per_s, gains.position_lambda_per_s2),
-            _channel(gains.altitude_c1_per_s, gains.altitude_c2_per_s, gains.altitude_lambda_per_s2),
-            _channel(gains.attitude_c1_per_s, gains.attitude_c2_per_s, gains.attitude_lambda_per_s2),
-            _channel(gains.yaw_c1_per_s, gains.yaw_c2_per_s, gains.yaw_lambda_per_s2),
-            float(gains.min_tilt_cosine))
+    head = [vehicle.mass_kg, vehicle.gravity_m_s2, I_xx, I_yy, I_zz]
+    head += _channel(gains.position_c1_per_s, gains.position_c2_per_s, gains.position_lambda_per_s2)
+    head += _channel(gains.altitude_c1_per_s, gains.altitude_c2_per_s, gains.altitude_lambda_per_s2)
+    head += _channel(gains.attitude_c1_per_s, gains.attitude_c2_per_s, gains.attitude_lambda_per_s2)
+    head += _channel(gains.yaw_c1_per_s, gains.yaw_c2_per_s, gains.yaw_lambda_per_s2)
+    head.append(gains.min_tilt_cosine)
+    return np.concatenate([np.array(head, dtype=float), inverse_mixer_parameters(vehicle)])
 
 
+@numba.njit(cache=True)
 def _atan2_with_derivatives(n, n_dot, n_ddot, d, d_dot, d_ddot):
     """Returns f = atan2(n, d) and its first two time derivatives, given those of n and d.
 
@@ -169,24 +193,36 @@ def _atan2_with_derivatives(n, n_dot, n_ddot, d, d_dot, d_ddot):
     return math.atan2(n, d), f_dot, f_ddot
 
 
-def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
-                        position, altitude, attitude, yaw, min_tilt_cosine):
-    """The control law on floats (module docstring).
+@numba.njit(cache=True)
+def backstepping_terms(state, desired, chi, params):
+    """The control law for one vehicle (module docstring).
 
-    chi: the 6 integral states. Returns (u1 (N), M_B (N m, 3-tuple), chi_dot (6-tuple),
-    F (thrust vector in W, N, 3-tuple)).
+    Args:
+        state: (12,) plant state; desired: (18,) reference (drake_quad.control.base layouts).
+        chi: (6,) the integral states [x, y, z (m s), phi, theta, psi (rad s)].
+        params: (BACKSTEPPING_PARAMETER_SIZE,) a row of backstepping_parameters().
+
+    Returns:
+        (status (BACKSTEPPING_OK, BACKSTEPPING_EULER_SINGULARITY or BACKSTEPPING_UNDEFINED_ROLL;
+        the other entries are meaningless unless BACKSTEPPING_OK), u1 (N), M_B (N m, 3-tuple),
+        chi_dot (6-tuple), F (thrust vector in W, N, 3-tuple)).
     """
+    m, g, I_xx, I_yy, I_zz = params[0], params[1], params[2], params[3], params[4]
+    c1p, lamp, kep, k2p, kcp = params[5], params[6], params[7], params[8], params[9]
+    c1z, lamz, kez, k2z, kcz = params[10], params[11], params[12], params[13], params[14]
+    c1a, lama, kea, k2a, kca = params[15], params[16], params[17], params[18], params[19]
+    c1y_, lamy, key, k2y, kcy = params[20], params[21], params[22], params[23], params[24]
+    min_tilt_cosine = params[25]
     px, py, pz, vx, vy, vz, phi, theta, psi, w_x, w_y, w_z = state
     (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
      psi_d, psi_d_dot, psi_d_ddot) = desired
-    chi_x, chi_y, chi_z, chi_phi, chi_theta, chi_psi = chi
+    chi_x, chi_y, chi_z, chi_phi, chi_theta, chi_psi = chi[0], chi[1], chi[2], chi[3], chi[4], chi[5]
+    zero3 = (0.0, 0.0, 0.0)
+    zero6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     cphi, sphi = math.cos(phi), math.sin(phi)
     if abs(cphi) < _EULER_SINGULARITY_COS:
-        raise EulerSingularityError(
-            f"backstepping: Z-X-Y Euler singularity, |cos(phi)| < {_EULER_SINGULARITY_COS:g} "
-            f"(phi = {phi!r} rad); state = {list(state)!r}"
-        )
+        return BACKSTEPPING_EULER_SINGULARITY, 0.0, zero3, zero6, zero3
     cth, sth = math.cos(theta), math.sin(theta)
     r0, r1, r2 = rotation_rows_from_euler_zxy(phi, theta, psi)
     # Euler rates eta_dot = W^-1 w (plant.py).
@@ -195,8 +231,6 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     theta_dot = w_y - sphi * psi_dot
 
     # ---- Position channels (BS): a_cmd, and its derivatives along the model. ----------------
-    c1p, lamp, kep, k2p, kcp = position
-    c1z, lamz, kez, k2z, kcz = altitude
     e1x, e1y, e1z = pdx - px, pdy - py, pdz - pz
     e2x = c1p * e1x + vdx + lamp * chi_x - vx
     e2y = c1p * e1y + vdy + lamp * chi_y - vy
@@ -244,7 +278,6 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     Fz_dd = m * (sdz + kez * e1z_dd + k2z * e2z_dd - kcz * e1z_d)
 
     # ---- Yaw channel (BS) first: its command is the yaw acceleration the tilt inversion needs.
-    c1y_, lamy, key, k2y, kcy = yaw
     e1_psi = wrap_angle(psi_d - psi)
     e2_psi = c1y_ * e1_psi + psi_d_dot + lamy * chi_psi - psi_dot
     psi_ddot_cmd = psi_d_ddot + key * e1_psi + k2y * e2_psi - kcy * chi_psi
@@ -261,10 +294,7 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     Gz_dd = Fz_dd
     rho2 = Gy * Gy + Gz * Gz
     if not rho2 > _MIN_TILT_FORCE_N * _MIN_TILT_FORCE_N:
-        raise BacksteppingSingularityError(
-            f"backstepping: the thrust vector F = {(Fx, Fy, Fz)!r} N has no component across the "
-            f"body x axis at yaw {psi!r} rad; the desired roll is undefined"
-        )
+        return BACKSTEPPING_UNDEFINED_ROLL, 0.0, zero3, zero6, (Fx, Fy, Fz)
     phi_d, phi_d_dot, phi_d_ddot = _atan2_with_derivatives(-Gy, -Gy_d, -Gy_dd, Gz, Gz_d, Gz_dd)
     rho = math.sqrt(rho2)
     rho_d = (Gy * Gy_d + Gz * Gz_d) / rho
@@ -272,7 +302,6 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     theta_d, theta_d_dot, theta_d_ddot = _atan2_with_derivatives(Gx, Gx_d, Gx_dd, rho, rho_d, rho_dd)
 
     # ---- Roll and pitch channels (BS). ---------------------------------------------------
-    c1a, lama, kea, k2a, kca = attitude
     e1_phi = phi_d - phi
     e1_theta = theta_d - theta
     e2_phi = c1a * e1_phi + phi_d_dot + lama * chi_phi - phi_dot
@@ -294,7 +323,38 @@ def _backstepping_terms(state, desired, chi, m, g, I_xx, I_yy, I_zz,
     M_y = I_yy * wdot_y + (I_xx - I_zz) * w_z * w_x
     M_z = I_zz * wdot_z + (I_yy - I_xx) * w_x * w_y
     chi_dot = (e1x, e1y, e1z, e1_phi, e1_theta, e1_psi)
-    return u1, (M_x, M_y, M_z), chi_dot, (Fx, Fy, Fz)
+    return BACKSTEPPING_OK, u1, (M_x, M_y, M_z), chi_dot, (Fx, Fy, Fz)
+
+
+@numba.njit(cache=True)
+def backstepping_control(state, desired, chi, params, rotor_thrusts_N, chi_dot, thrust_vector_W_N):
+    """The integral-backstepping law for a batch of N vehicles: rotor thrusts, the derivatives of
+    the integral states and the thrust vector F (for the attitude error).
+
+    Args:
+        state: (N, 12) plant states (drake_quad.vehicle layout: p_WB (m), v_WB (m/s) in W,
+            Z-X-Y Euler angles (rad), w_WB_B (rad/s)).
+        desired: (N, 18) references (drake_quad.control.base layout).
+        chi: (N, 6) integral states [x, y, z (m s), phi, theta, psi (rad s)].
+        params: (N, BACKSTEPPING_PARAMETER_SIZE) rows of backstepping_parameters().
+        rotor_thrusts_N: (N, 4) output, the inverse mixer of [u1, M_B] (N), unsaturated.
+        chi_dot: (N, 6) output, the tracking errors e1 [m, m, m, rad, rad, rad].
+        thrust_vector_W_N: (N, 3) output, F = m (a_cmd + g e3) (N, W).
+
+    Returns:
+        -1, or the index of the first vehicle whose law is undefined (backstepping_terms' status
+        is not BACKSTEPPING_OK); its outputs and those after it are not written.
+    """
+    for i in range(state.shape[0]):
+        status, u1, M, e1, F = backstepping_terms(state[i], desired[i], chi[i], params[i])
+        if status != BACKSTEPPING_OK:
+            return i
+        write_rotor_thrusts(params[i], _MIXER_OFFSET, u1, M[0], M[1], M[2], rotor_thrusts_N[i])
+        for k in range(INTEGRAL_STATE_SIZE):
+            chi_dot[i, k] = e1[k]
+        for k in range(3):
+            thrust_vector_W_N[i, k] = F[k]
+    return -1
 
 
 class BacksteppingController(Controller):
@@ -319,24 +379,17 @@ class BacksteppingController(Controller):
     def __init__(self, *, vehicle: VehicleParams, gains: BacksteppingGains | None = None):
         super().__init__(vehicle=vehicle)
         gains = BacksteppingGains() if gains is None else gains
-        self._constants = _law_constants(self._vehicle, gains)
+        self._params = backstepping_parameters(self._vehicle, gains)[np.newaxis]
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains)
-        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
-        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
-
         self.DeclareContinuousState(INTEGRAL_STATE_SIZE)
-        # One evaluation of the law feeds both outputs and the integral derivatives:
-        # (rotor thrusts (4 floats), thrust vector F (3 floats, N, W), chi_dot (6 floats)).
-        # Psi is computed from F only when attitude_error is evaluated (at log samples), not on
-        # every evaluation of the law.
-        self._law_cache = self.DeclareCacheEntry(
-            description="integral backstepping law",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(((0.0,) * 4, (0.0,) * 3, (0.0,) * 6)), calc=self._CalcLaw
-            ),
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.xc_ticket()},
-        )
+        # Scratch rows for the kernel (batch of one), reused on every evaluation. The law runs
+        # once for the rotor thrusts and once more for the integral derivatives: cheaper than a
+        # cache entry shared by both. Psi is computed from F only when attitude_error is
+        # evaluated (at log samples).
+        self._rotor_thrusts = np.zeros((1, 4))
+        self._chi_dot = np.zeros((1, INTEGRAL_STATE_SIZE))
+        self._thrust_vector = np.zeros((1, 3))
 
     @property
     def gains(self) -> BacksteppingGains:
@@ -351,29 +404,34 @@ class BacksteppingController(Controller):
                 f"BacksteppingController.set_integral_state: need {INTEGRAL_STATE_SIZE} finite values, got {chi!r}")
         context.SetContinuousState(values)
 
-    def _CalcLaw(self, context, abstract_value):
-        state = self._state_port.Eval(context).tolist()
-        desired = self._desired_port.Eval(context).tolist()
-        chi = context.get_continuous_state_vector().CopyToVector().tolist()
-        u1, M, chi_dot, F = _backstepping_terms(state, desired, chi, *self._constants)
-        r0, r1, r2, r3 = self._inverse_mixer_rows
-        thrusts = (
-            r0[0] * u1 + r0[1] * M[0] + r0[2] * M[1] + r0[3] * M[2],
-            r1[0] * u1 + r1[1] * M[0] + r1[2] * M[1] + r1[3] * M[2],
-            r2[0] * u1 + r2[1] * M[0] + r2[2] * M[1] + r2[3] * M[2],
-            r3[0] * u1 + r3[1] * M[0] + r3[2] * M[1] + r3[3] * M[2],
-        )
-        abstract_value.set_value((thrusts, F, chi_dot))
+    def _law(self, context):
+        """Runs backstepping_control on this context into the scratch outputs."""
+        state = self._state_port.Eval(context)[np.newaxis]
+        desired = self._desired_port.Eval(context)[np.newaxis]
+        chi = context.get_continuous_state_vector().get_value()[np.newaxis]
+        if backstepping_control(state, desired, chi, self._params, self._rotor_thrusts, self._chi_dot,
+                                self._thrust_vector) >= 0:
+            status, _, _, _, F = backstepping_terms(state[0], desired[0], chi[0], self._params[0])
+            if status == BACKSTEPPING_EULER_SINGULARITY:
+                raise EulerSingularityError(
+                    f"backstepping: Z-X-Y Euler singularity, |cos(phi)| < {_EULER_SINGULARITY_COS:g} "
+                    f"(phi = {float(state[0, 6])!r} rad); state = {state[0].tolist()!r}")
+            raise BacksteppingSingularityError(
+                f"backstepping: the thrust vector F = {F!r} N has no component across the body x axis "
+                f"at yaw {float(state[0, 8])!r} rad; the desired roll is undefined")
 
     def CalcRotorThrusts(self, context, output: BasicVector):
-        output.SetFromVector(self._law_cache.Eval(context)[0])
+        self._law(context)
+        output.SetFromVector(self._rotor_thrusts[0])
 
     def CalcAttitudeError(self, context, output: BasicVector):
-        F = self._law_cache.Eval(context)[1]
+        self._law(context)
+        F = self._thrust_vector[0].tolist()
         state = self._state_port.Eval(context)
         R_rows = rotation_rows_from_euler_zxy(float(state[6]), float(state[7]), float(state[8]))
         psi_d = float(self._desired_port.Eval(context)[15])
         output.SetAtIndex(0, attitude_error_to_thrust_direction(R_rows, F[0], F[1], F[2], psi_d))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._law_cache.Eval(context)[2])
+        self._law(context)
+        derivatives.SetFromVector(self._chi_dot[0])

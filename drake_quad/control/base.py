@@ -18,14 +18,35 @@ Port layouts:
 
 import dataclasses
 
+import numba
+import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_quad.vehicle import STATE_SIZE, VehicleParams
+from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
 
 # Length of the reference vector (layout in the module docstring).
 DESIRED_SIZE = 18
 # Number of rotors, and so of the rotor_thrusts output.
 NUM_ROTORS = 4
+
+
+# The inverse mixer (row-major 4x4) at the end of every control kernel's params row.
+INVERSE_MIXER_NAMES = tuple(f"inverse_mixer_{row}{column}" for row in range(4) for column in range(4))
+INVERSE_MIXER_SIZE = len(INVERSE_MIXER_NAMES)
+
+
+def inverse_mixer_parameters(vehicle: VehicleParams) -> np.ndarray:
+    """The inverse mixer of a vehicle as the (INVERSE_MIXER_SIZE,) tail of a kernel's params row."""
+    return np.asarray(inverse_mixer_matrix(vehicle), dtype=float).reshape(-1)
+
+
+@numba.njit(cache=True)
+def write_rotor_thrusts(params, offset, u1, M_x, M_y, M_z, rotor_thrusts_N):
+    """rotor_thrusts_N[0:4] = inverse mixer [u1 (N), M_B (N m)], the mixer read from
+    params[offset:offset + 16] (row-major, inverse_mixer_parameters)."""
+    for rotor in range(NUM_ROTORS):
+        row = offset + 4 * rotor
+        rotor_thrusts_N[rotor] = params[row] * u1 + params[row + 1] * M_x + params[row + 2] * M_y + params[row + 3] * M_z
 
 
 class Controller(LeafSystem):

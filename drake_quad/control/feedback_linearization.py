@@ -72,21 +72,28 @@ construction, which equals the Z-X-Y rotation with yaw psi_d). It is the attitud
 has when it tracks the reference exactly, so Psi -> 0 as the position error converges.
 
 Frames: W world (z up), B body; p_WB, v_WB in W; w_WB_B in B; R_WB from Z-X-Y Euler angles
-(drake_quad.rotations). The hot path uses plain float arithmetic (no numpy on 3-vectors).
+(drake_quad.rotations). The law is the kernel feedback_linearization_control (numba, a batch
+of N vehicles per call, scalar arithmetic inside); the LeafSystem is a thin wrapper at N = 1.
 """
 
 import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, ValueProducer
+from pydrake.systems.framework import BasicVector
 
-from drake_quad.control.base import Controller
+from drake_quad.control.base import (
+    INVERSE_MIXER_NAMES,
+    INVERSE_MIXER_SIZE,
+    Controller,
+    inverse_mixer_parameters,
+    write_rotor_thrusts,
+)
 from drake_quad.errors import EulerSingularityError
 from drake_quad.rotations import attitude_error_to_thrust_direction, rotation_rows_from_euler_zxy, wrap_angle
-from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix
+from drake_quad.vehicle import VehicleParams
 
 # |cos(phi)| or |cos(theta)| below which the yaw channel (4) counts as singular.
 _EULER_SINGULARITY_COS = 1e-6
@@ -164,13 +171,28 @@ def _check_gains(gains: FeedbackLinearizationGains) -> tuple:
     return k_position, k_yaw
 
 
-def _law_constants(vehicle: VehicleParams, gains: FeedbackLinearizationGains) -> tuple:
+# Layout of one row of feedback_linearization_control's params (feedback_linearization_parameters
+# builds it): the vehicle model, the gains of (5') (k_i = 0 without integral action, and then
+# (5') is (5)), the thrust floor, then the inverse mixer row by row.
+FEEDBACK_LINEARIZATION_PARAMETER_NAMES = (
+    "mass_kg", "gravity_m_s2", "I_xx_kg_m2", "I_yy_kg_m2", "I_zz_kg_m2", "k_i", "k0", "k1", "k2", "k3",
+    "k_psi", "k_psi_d", "min_collective_thrust_N") + INVERSE_MIXER_NAMES
+FEEDBACK_LINEARIZATION_PARAMETER_SIZE = len(FEEDBACK_LINEARIZATION_PARAMETER_NAMES)
+_MIXER_OFFSET = FEEDBACK_LINEARIZATION_PARAMETER_SIZE - INVERSE_MIXER_SIZE
+# Controller state: [u1, u1_dot], then chi (3) with integral action.
+THRUST_STATE_SIZE = 2
+INTEGRAL_STATE_SIZE = 3
+
+
+def feedback_linearization_parameters(vehicle: VehicleParams, gains: FeedbackLinearizationGains) -> np.ndarray:
+    """One row (FEEDBACK_LINEARIZATION_PARAMETER_SIZE,) of feedback_linearization_control's params."""
     vehicle.validate()
     # Without integral action k_i = 0 and (5') is (5): (k3, k2, k1, k0, 0).
     (k3, k2, k1, k0, k_i), (k_psi_d, k_psi) = _check_gains(gains)
     I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
-    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), I_xx, I_yy, I_zz,
-            k_i, k0, k1, k2, k3, k_psi, k_psi_d, float(gains.min_collective_thrust_N))
+    head = [vehicle.mass_kg, vehicle.gravity_m_s2, I_xx, I_yy, I_zz, k_i, k0, k1, k2, k3, k_psi, k_psi_d,
+            gains.min_collective_thrust_N]
+    return np.concatenate([np.array(head, dtype=float), inverse_mixer_parameters(vehicle)])
 
 
 def flat_attitude_error(state, desired, g: float) -> float:
@@ -182,19 +204,29 @@ def flat_attitude_error(state, desired, g: float) -> float:
     return attitude_error_to_thrust_direction(R_rows, desired[6], desired[7], desired[8] + g, desired[15])
 
 
-def _feedback_linearization_terms(state, desired, controller_state, m, g, I_xx, I_yy, I_zz,
-                                  k_i, k0, k1, k2, k3, k_psi, k_psi_d, u1_floor):
-    """The control law on floats (module docstring, eqs. 1-6 and 5').
+@numba.njit(cache=True)
+def feedback_linearization_terms(state, desired, controller_state, params):
+    """The control law for one vehicle (module docstring, eqs. 1-6 and 5').
 
-    controller_state: [u1, u1_dot] or [u1, u1_dot, chi_x, chi_y, chi_z]; with two entries k_i
-    must be 0. The k's are named as in (5); with integral action they are (5')'s k4..k1 and k_i
-    its k0. Returns (u1 (N), M_B (N m, 3-tuple), u1_ddot (N/s^2)).
+    Args:
+        state: (12,) plant state; desired: (18,) reference (drake_quad.control.base layouts).
+        controller_state: (2,) [u1 (N), u1_dot (N/s)], or (5,) followed by chi (m s); with two
+            entries params' k_i must be 0.
+        params: (FEEDBACK_LINEARIZATION_PARAMETER_SIZE,) a row of feedback_linearization_parameters().
+
+    Returns:
+        (defined (False at |cos(phi)| or |cos(theta)| < 1e-6, where the yaw channel is singular;
+        the other entries are then meaningless), u1 (N), M_x, M_y, M_z (N m, body frame),
+        u1_ddot (N/s^2)).
     """
+    m, g, I_xx, I_yy, I_zz = params[0], params[1], params[2], params[3], params[4]
+    k_i, k0, k1, k2, k3 = params[5], params[6], params[7], params[8], params[9]
+    k_psi, k_psi_d, u1_floor = params[10], params[11], params[12]
     px, py, pz, vx, vy, vz, phi, theta, psi, w_x, w_y, w_z = state
     (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
      psi_d, psi_d_dot, psi_d_ddot) = desired
     u1, u1_dot = controller_state[0], controller_state[1]
-    if k_i:
+    if k_i != 0.0:
         chi_x, chi_y, chi_z = controller_state[2], controller_state[3], controller_state[4]
     else:
         chi_x = chi_y = chi_z = 0.0
@@ -202,10 +234,7 @@ def _feedback_linearization_terms(state, desired, controller_state, m, g, I_xx, 
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     if abs(cphi) < _EULER_SINGULARITY_COS or abs(cth) < _EULER_SINGULARITY_COS:
-        raise EulerSingularityError(
-            f"feedback_linearization: the yaw channel is singular at phi = {phi!r}, theta = {theta!r} rad "
-            f"(|cos| < {_EULER_SINGULARITY_COS:g}); state = {list(state)!r}"
-        )
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
     r0, r1, r2 = rotation_rows_from_euler_zxy(phi, theta, psi)
 
     # (1) acceleration and (2) jerk of the model from state and thrust states.
@@ -247,7 +276,43 @@ def _feedback_linearization_terms(state, desired, controller_state, m, g, I_xx, 
     M_x = I_xx * wdot_x + (I_zz - I_yy) * w_y * w_z
     M_y = I_yy * wdot_y + (I_xx - I_zz) * w_z * w_x
     M_z = I_zz * wdot_z + (I_yy - I_xx) * w_x * w_y
-    return u1, (M_x, M_y, M_z), u1_ddot
+    return True, u1, M_x, M_y, M_z, u1_ddot
+
+
+@numba.njit(cache=True)
+def feedback_linearization_control(state, desired, controller_state, params, rotor_thrusts_N,
+                                   controller_state_derivative):
+    """The feedback-linearizing law for a batch of N vehicles: rotor thrusts and the derivative
+    of the controller's own state.
+
+    Args:
+        state: (N, 12) plant states (drake_quad.vehicle layout: p_WB (m), v_WB (m/s) in W,
+            Z-X-Y Euler angles (rad), w_WB_B (rad/s)).
+        desired: (N, 18) references (drake_quad.control.base layout).
+        controller_state: (N, 2) [u1 (N), u1_dot (N/s)], or (N, 5) followed by chi = int e_p dt
+            (m s, W) for integral action.
+        params: (N, FEEDBACK_LINEARIZATION_PARAMETER_SIZE) rows of feedback_linearization_parameters().
+        rotor_thrusts_N: (N, 4) output, the inverse mixer of [u1, M_B] (N), unsaturated.
+        controller_state_derivative: (N, 2) or (N, 5) output, [u1_dot, u1_ddot, chi_dot = e_p].
+
+    Returns:
+        -1, or the index of the first vehicle at a Z-X-Y singularity (|cos(phi)| or |cos(theta)|
+        < 1e-6); its outputs and those after it are not written.
+    """
+    with_integral = controller_state.shape[1] > THRUST_STATE_SIZE
+    for i in range(state.shape[0]):
+        defined, u1, M_x, M_y, M_z, u1_ddot = feedback_linearization_terms(
+            state[i], desired[i], controller_state[i], params[i])
+        if not defined:
+            return i
+        write_rotor_thrusts(params[i], _MIXER_OFFSET, u1, M_x, M_y, M_z, rotor_thrusts_N[i])
+        controller_state_derivative[i, 0] = controller_state[i, 1]
+        controller_state_derivative[i, 1] = u1_ddot
+        if with_integral:
+            # chi_dot = e_p = p - p_d.
+            for axis in range(3):
+                controller_state_derivative[i, 2 + axis] = state[i, axis] - desired[i, axis]
+    return -1
 
 
 class FeedbackLinearizationController(Controller):
@@ -275,28 +340,20 @@ class FeedbackLinearizationController(Controller):
     def __init__(self, *, vehicle: VehicleParams, gains: FeedbackLinearizationGains | None = None):
         super().__init__(vehicle=vehicle)
         gains = FeedbackLinearizationGains() if gains is None else gains
-        self._constants = _law_constants(self._vehicle, gains)
+        self._params = feedback_linearization_parameters(self._vehicle, gains)[np.newaxis]
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains, position_poles_per_s=list(gains.position_poles_per_s),
                                           yaw_poles_per_s=list(gains.yaw_poles_per_s))
         self._g = float(self._vehicle.gravity_m_s2)
-        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
-        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
-
         hover_thrust_N = float(self._vehicle.mass_kg) * self._g
         self._has_integral = gains.position_integral_pole_per_s is not None
-        initial_state = [hover_thrust_N, 0.0] + ([0.0, 0.0, 0.0] if self._has_integral else [])
+        initial_state = [hover_thrust_N, 0.0] + ([0.0] * INTEGRAL_STATE_SIZE if self._has_integral else [])
         self.DeclareContinuousState(BasicVector(initial_state))
-        # One evaluation of the law feeds the rotor thrusts and the state derivatives:
-        # (rotor thrusts (4 floats), derivative of the controller state (2 or 5 floats)).
-        self._law_cache = self.DeclareCacheEntry(
-            description="feedback linearization law",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(((0.0, 0.0, 0.0, 0.0), (0.0,) * len(initial_state))),
-                calc=self._CalcLaw,
-            ),
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.xc_ticket()},
-        )
+        # Scratch rows for the kernel (batch of one), reused on every evaluation. The law runs
+        # once for the rotor thrusts and once more for the state derivatives: cheaper than a
+        # cache entry shared by both.
+        self._rotor_thrusts = np.zeros((1, 4))
+        self._derivative = np.zeros((1, len(initial_state)))
 
     @property
     def gains(self) -> FeedbackLinearizationGains:
@@ -322,28 +379,21 @@ class FeedbackLinearizationController(Controller):
         """Returns [u1 (N), u1_dot (N/s)] from this system's context."""
         return context.get_continuous_state_vector().CopyToVector()[0:2]
 
-    def _CalcLaw(self, context, abstract_value):
-        state = self._state_port.Eval(context).tolist()
-        desired = self._desired_port.Eval(context).tolist()
-        controller_state = context.get_continuous_state_vector().CopyToVector().tolist()
-        u1, M, u1_ddot = _feedback_linearization_terms(state, desired, controller_state, *self._constants)
-        r0, r1, r2, r3 = self._inverse_mixer_rows
-        thrusts = (
-            r0[0] * u1 + r0[1] * M[0] + r0[2] * M[1] + r0[3] * M[2],
-            r1[0] * u1 + r1[1] * M[0] + r1[2] * M[1] + r1[3] * M[2],
-            r2[0] * u1 + r2[1] * M[0] + r2[2] * M[1] + r2[3] * M[2],
-            r3[0] * u1 + r3[1] * M[0] + r3[2] * M[1] + r3[3] * M[2],
-        )
-        if self._has_integral:
-            # chi_dot = e_p = p - p_d.
-            derivative = (controller_state[1], u1_ddot,
-                          state[0] - desired[0], state[1] - desired[1], state[2] - desired[2])
-        else:
-            derivative = (controller_state[1], u1_ddot)
-        abstract_value.set_value((thrusts, derivative))
+    def _law(self, context):
+        """Runs feedback_linearization_control on this context into the scratch outputs."""
+        state = self._state_port.Eval(context)[np.newaxis]
+        desired = self._desired_port.Eval(context)[np.newaxis]
+        controller_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        if feedback_linearization_control(state, desired, controller_state, self._params,
+                                          self._rotor_thrusts, self._derivative) >= 0:
+            phi, theta = float(state[0, 6]), float(state[0, 7])
+            raise EulerSingularityError(
+                f"feedback_linearization: the yaw channel is singular at phi = {phi!r}, theta = {theta!r} "
+                f"rad (|cos| < {_EULER_SINGULARITY_COS:g}); state = {state[0].tolist()!r}")
 
     def CalcRotorThrusts(self, context, output: BasicVector):
-        output.SetFromVector(self._law_cache.Eval(context)[0])
+        self._law(context)
+        output.SetFromVector(self._rotor_thrusts[0])
 
     def CalcAttitudeError(self, context, output: BasicVector):
         state = self._state_port.Eval(context).tolist()
@@ -351,4 +401,5 @@ class FeedbackLinearizationController(Controller):
         output.SetAtIndex(0, flat_attitude_error(state, desired, self._g))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._law_cache.Eval(context)[1])
+        self._law(context)
+        derivatives.SetFromVector(self._derivative[0])

@@ -54,20 +54,28 @@ vehicle's velocity noise grows with the bandwidth too. The default 10/40 meets t
 with margin on every pulse (ratios 0.16, 0.12, 0.15); with rotor thrust limits set, the plant
 clips those spikes.
 
-Frames and units: W world (z up); v_WB (m/s) in W; forces (N) in W; K_O, K_F in 1/s. The calc
-methods run thousands of times per simulated second, so they use plain float arithmetic.
+Frames and units: W world (z up); v_WB (m/s) in W; forces (N) in W; K_O, K_F in 1/s. The
+update and the outputs are the kernels force_estimator_derivatives and force_estimator_outputs
+(numba, a batch of N vehicles per call); ForceEstimator is a thin LeafSystem around them at N = 1.
 """
 
 import dataclasses
 import math
 from dataclasses import dataclass
 
+import numba
+import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_quad.vehicle import STATE_SIZE, VehicleParams
 
 # Size of the observer state: q_W (3, N s), then f_ext_hat_W (3, N).
-_OBSERVER_STATE_SIZE = 6
+OBSERVER_STATE_SIZE = 6
+# Layout of one row of the kernels' params (force_estimator_parameters builds it); a missing
+# limit is +-inf.
+FORCE_ESTIMATOR_PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "rotor_thrust_min_N", "rotor_thrust_max_N",
+                                   "bandwidth_1_s", "filter_bandwidth_1_s", "max_force_N")
+FORCE_ESTIMATOR_PARAMETER_SIZE = len(FORCE_ESTIMATOR_PARAMETER_NAMES)
 
 
 @dataclass
@@ -129,6 +137,97 @@ class ForceEstimatorConfig:
         return high
 
 
+def force_estimator_parameters(vehicle: VehicleParams, config: ForceEstimatorConfig) -> np.ndarray:
+    """One row (FORCE_ESTIMATOR_PARAMETER_SIZE,) of the estimator kernels' params: [m (kg),
+    g (m/s^2), f_min, f_max (N, each rotor), K_O, K_F (1/s), max_force (N)]."""
+    vehicle.validate()
+    config.validate()
+    def limit(value, default):
+        return default if value is None else float(value)
+    return np.array([vehicle.mass_kg, vehicle.gravity_m_s2, limit(vehicle.rotor_thrust_min_N, -math.inf),
+                     limit(vehicle.rotor_thrust_max_N, math.inf), config.bandwidth_1_s,
+                     config.filter_bandwidth_1_s, limit(config.max_force_N, math.inf)], dtype=float)
+
+
+@numba.njit(cache=True)
+def _residual(state, observer_state, params):
+    """r_W = K_O (m v_WB - q_W) (N), as three floats (stage 1 of the module docstring)."""
+    m, k_o = params[0], params[4]
+    return (k_o * (m * state[3] - observer_state[0]), k_o * (m * state[4] - observer_state[1]),
+            k_o * (m * state[5] - observer_state[2]))
+
+
+@numba.njit(cache=True)
+def force_estimator_derivatives(state, rotor_thrusts_N, observer_state, params, derivatives):
+    """The observer's update d/dt [q_W, f_ext_hat_W] for a batch of N vehicles.
+
+    Args:
+        state: (N, 12) plant states (drake_quad.vehicle layout; v_WB and the Euler angles used).
+        rotor_thrusts_N: (N, 4) commanded rotor thrusts (N), clipped here to [f_min, f_max].
+        observer_state: (N, 6) [q_W (N s), f_ext_hat_W (N)].
+        params: (N, FORCE_ESTIMATOR_PARAMETER_SIZE) rows of force_estimator_parameters().
+        derivatives: (N, 6) output, [qdot_W (N), f_ext_hat_W_dot (N/s)].
+    """
+    for i in range(state.shape[0]):
+        m, g, f_min, f_max, k_f, limit = params[i, 0], params[i, 1], params[i, 2], params[i, 3], params[i, 5], params[i, 6]
+        u1 = 0.0
+        for rotor in range(4):
+            u1 += min(max(rotor_thrusts_N[i, rotor], f_min), f_max)
+        # z_B, the third column of R_WB = Rz(psi) Rx(phi) Ry(theta) (as in QuadrotorPlant).
+        phi, theta, psi = state[i, 6], state[i, 7], state[i, 8]
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        cth, sth = math.cos(theta), math.sin(theta)
+        cpsi, spsi = math.cos(psi), math.sin(psi)
+        zx = cpsi * sth + spsi * sphi * cth
+        zy = spsi * sth - cpsi * sphi * cth
+        zz = cphi * cth
+        r_x, r_y, r_z = _residual(state[i], observer_state[i], params[i])
+        # De Luca and Mattone 2005: qdot = (known forces) + r, so rdot = K_O (f_ext - r).
+        derivatives[i, 0] = u1 * zx + r_x
+        derivatives[i, 1] = u1 * zy + r_y
+        derivatives[i, 2] = u1 * zz - m * g + r_z
+        norm = math.sqrt(r_x * r_x + r_y * r_y + r_z * r_z)
+        if norm > limit:
+            scale = limit / norm
+            r_x, r_y, r_z = r_x * scale, r_y * scale, r_z * scale
+        derivatives[i, 3] = k_f * (r_x - observer_state[i, 3])
+        derivatives[i, 4] = k_f * (r_y - observer_state[i, 4])
+        derivatives[i, 5] = k_f * (r_z - observer_state[i, 5])
+
+
+@numba.njit(cache=True)
+def force_estimator_outputs(state, observer_state, params, estimate_rates, momentum_residual):
+    """The estimate's rates and the momentum residual for a batch of N vehicles; both read the
+    plant state and the observer state, never the rotor thrusts (no algebraic loop).
+
+    Args:
+        state: (N, 12) plant states; observer_state: (N, 6) [q_W (N s), f_ext_hat_W (N)].
+        params: (N, FORCE_ESTIMATOR_PARAMETER_SIZE) rows of force_estimator_parameters().
+        estimate_rates: (N, 6) output, [fdot_ext_hat_W (N/s), nominal fddot_ext_hat_W (N/s^2)].
+        momentum_residual: (N, 3) output, r_W (N, W).
+    """
+    for i in range(state.shape[0]):
+        k_o, k_f, limit = params[i, 4], params[i, 5], params[i, 6]
+        f_x, f_y, f_z = observer_state[i, 3], observer_state[i, 4], observer_state[i, 5]
+        r_x, r_y, r_z = _residual(state[i], observer_state[i], params[i])
+        momentum_residual[i, 0], momentum_residual[i, 1], momentum_residual[i, 2] = r_x, r_y, r_z
+        norm = math.sqrt(r_x * r_x + r_y * r_y + r_z * r_z)
+        if norm > limit:
+            scale = limit / norm
+            s_x, s_y, s_z = r_x * scale, r_y * scale, r_z * scale
+            # Saturated: the filter's target sat(r_W) counts as fixed.
+            rd_x = rd_y = rd_z = 0.0
+        else:
+            s_x, s_y, s_z = r_x, r_y, r_z
+            # Nominal external force = its estimate: rdot_W = K_O (f_ext_hat_W - r_W).
+            rd_x, rd_y, rd_z = k_o * (f_x - r_x), k_o * (f_y - r_y), k_o * (f_z - r_z)
+        fd_x, fd_y, fd_z = k_f * (s_x - f_x), k_f * (s_y - f_y), k_f * (s_z - f_z)
+        estimate_rates[i, 0], estimate_rates[i, 1], estimate_rates[i, 2] = fd_x, fd_y, fd_z
+        estimate_rates[i, 3] = k_f * (rd_x - fd_x)
+        estimate_rates[i, 4] = k_f * (rd_y - fd_y)
+        estimate_rates[i, 5] = k_f * (rd_z - fd_z)
+
+
 class ForceEstimator(LeafSystem):
     """Estimates the external force on the vehicle's centre of mass (module docstring).
 
@@ -166,17 +265,15 @@ class ForceEstimator(LeafSystem):
         self._config = dataclasses.replace(config)
         self._vehicle = dataclasses.replace(vehicle, inertia_kg_m2=[float(v) for v in vehicle.inertia_kg_m2])
         self._m = float(vehicle.mass_kg)
-        self._m_g = self._m * float(vehicle.gravity_m_s2)
-        self._k_o = float(config.bandwidth_1_s)
-        self._k_f = float(config.filter_bandwidth_1_s)
-        self._max_force_N = None if config.max_force_N is None else float(config.max_force_N)
-        self._f_min = -math.inf if vehicle.rotor_thrust_min_N is None else float(vehicle.rotor_thrust_min_N)
-        self._f_max = math.inf if vehicle.rotor_thrust_max_N is None else float(vehicle.rotor_thrust_max_N)
-        self._saturate_thrusts = vehicle.has_thrust_limits
+        self._params = force_estimator_parameters(self._vehicle, self._config)[np.newaxis]
+        # Scratch rows for the kernels (batch of one), reused on every evaluation.
+        self._derivatives = np.zeros((1, OBSERVER_STATE_SIZE))
+        self._rates = np.zeros((1, 6))
+        self._momentum_residual = np.zeros((1, 3))
 
         self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)
         self._rotor_thrusts_port = self.DeclareVectorInputPort("rotor_thrusts", 4)
-        self.DeclareContinuousState(_OBSERVER_STATE_SIZE)
+        self.DeclareContinuousState(OBSERVER_STATE_SIZE)
         self._estimate_port = self.DeclareVectorOutputPort(
             "external_force_estimate", 3, self.CalcExternalForceEstimate,
             prerequisites_of_calc={self.xc_ticket()})
@@ -238,69 +335,25 @@ class ForceEstimator(LeafSystem):
         state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
             [m * vx, m * vy, m * vz, 0.0, 0.0, 0.0])
 
-    def _residual(self, context, q_x, q_y, q_z):
-        """r_W = K_O (m v_WB - q_W) (N) as three floats."""
-        vx, vy, vz = self._state_port.Eval(context)[3:6].tolist()
-        k_o, m = self._k_o, self._m
-        return k_o * (m * vx - q_x), k_o * (m * vy - q_y), k_o * (m * vz - q_z)
+    def _outputs(self, context):
+        state = self._state_port.Eval(context)[np.newaxis]
+        observer_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        force_estimator_outputs(state, observer_state, self._params, self._rates, self._momentum_residual)
 
     def CalcExternalForceEstimate(self, context, output: BasicVector):
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[3:6])
+        output.SetFromVector(context.get_continuous_state_vector().get_value()[3:6])
 
     def CalcExternalForceEstimateRates(self, context, output: BasicVector):
-        q_x, q_y, q_z, f_x, f_y, f_z = context.get_continuous_state_vector().CopyToVector().tolist()
-        r_x, r_y, r_z = self._residual(context, q_x, q_y, q_z)
-        k_o, k_f = self._k_o, self._k_f
-        limit = self._max_force_N
-        norm = math.sqrt(r_x * r_x + r_y * r_y + r_z * r_z)
-        if limit is not None and norm > limit:
-            scale = limit / norm
-            s_x, s_y, s_z = r_x * scale, r_y * scale, r_z * scale
-            # Saturated: the filter's target sat(r_W) counts as fixed.
-            rd_x = rd_y = rd_z = 0.0
-        else:
-            s_x, s_y, s_z = r_x, r_y, r_z
-            # Nominal external force = its estimate: rdot_W = K_O (f_ext_hat_W - r_W).
-            rd_x, rd_y, rd_z = k_o * (f_x - r_x), k_o * (f_y - r_y), k_o * (f_z - r_z)
-        fd_x, fd_y, fd_z = k_f * (s_x - f_x), k_f * (s_y - f_y), k_f * (s_z - f_z)
-        output.SetFromVector([fd_x, fd_y, fd_z,
-                              k_f * (rd_x - fd_x), k_f * (rd_y - fd_y), k_f * (rd_z - fd_z)])
+        self._outputs(context)
+        output.SetFromVector(self._rates[0])
 
     def CalcMomentumResidual(self, context, output: BasicVector):
-        q_x, q_y, q_z = context.get_continuous_state_vector().CopyToVector()[0:3].tolist()
-        output.SetFromVector(self._residual(context, q_x, q_y, q_z))
+        self._outputs(context)
+        output.SetFromVector(self._momentum_residual[0])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        q_x, q_y, q_z, f_x, f_y, f_z = context.get_continuous_state_vector().CopyToVector().tolist()
-        state = self._state_port.Eval(context).tolist()
-        vx, vy, vz, phi, theta, psi = state[3:9]
-        f1, f2, f3, f4 = self._rotor_thrusts_port.Eval(context).tolist()
-        if self._saturate_thrusts:
-            lo, hi = self._f_min, self._f_max
-            f1 = min(max(f1, lo), hi)
-            f2 = min(max(f2, lo), hi)
-            f3 = min(max(f3, lo), hi)
-            f4 = min(max(f4, lo), hi)
-        u1 = f1 + f2 + f3 + f4
-        # z_B, the third column of R_WB = Rz(psi) Rx(phi) Ry(theta) (as in QuadrotorPlant).
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        cth, sth = math.cos(theta), math.sin(theta)
-        cpsi, spsi = math.cos(psi), math.sin(psi)
-        zx = cpsi * sth + spsi * sphi * cth
-        zy = spsi * sth - cpsi * sphi * cth
-        zz = cphi * cth
-        k_o, m = self._k_o, self._m
-        r_x, r_y, r_z = k_o * (m * vx - q_x), k_o * (m * vy - q_y), k_o * (m * vz - q_z)
-        # De Luca and Mattone 2005: qdot = (known forces) + r, so rdot = K_O (f_ext - r).
-        qd_x = u1 * zx + r_x
-        qd_y = u1 * zy + r_y
-        qd_z = u1 * zz - self._m_g + r_z
-        limit = self._max_force_N
-        if limit is not None:
-            norm = math.sqrt(r_x * r_x + r_y * r_y + r_z * r_z)
-            if norm > limit:
-                scale = limit / norm
-                r_x, r_y, r_z = r_x * scale, r_y * scale, r_z * scale
-        k_f = self._k_f
-        derivatives.SetFromVector([qd_x, qd_y, qd_z,
-                                   k_f * (r_x - f_x), k_f * (r_y - f_y), k_f * (r_z - f_z)])
+        state = self._state_port.Eval(context)[np.newaxis]
+        thrusts = self._rotor_thrusts_port.Eval(context)[np.newaxis]
+        observer_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        force_estimator_derivatives(state, thrusts, observer_state, self._params, self._derivatives)
+        derivatives.SetFromVector(self._derivatives[0])

@@ -17,7 +17,7 @@ Sec. III), with z_W up:
 
 (The seed's "R_des = [x_c,des, ...]" means x_B,des, and its "wdot^b R^T R_des w_des" is
 hat(w) R^T R_des w_des as in Lee 2010.) Rotor thrusts follow from [u1, M] through the
-inverse of the plant's mixer (drake_quad.simulation.plant.inverse_mixer_matrix).
+inverse of the plant's mixer (drake_quad.vehicle.inverse_mixer_matrix).
 
 f_ext_hat_W (N, world frame) is the optional input `external_force_estimate` (for example
 drake_quad.control.force_estimator.ForceEstimator); unconnected, it is zero and the law is the seed's.
@@ -38,21 +38,31 @@ loop's slow pole, about -k_R/k_w = -1.7 /s, lies below the position loop's natur
 sqrt(k_p/m) = 2.8 rad/s); with the full derivatives the loop converges (tests/test_se3_controller.py).
 
 Frames: W world (z up), B body; p_WB, v_WB in W; w_WB_B (body rates p, q, r) in B; R_WB from
-Z-X-Y Euler angles (drake_quad.rotations). The calc runs thousands of times per simulated
-second, so the hot path uses plain float arithmetic on scalars instead of small numpy arrays.
+Z-X-Y Euler angles (drake_quad.rotations).
+
+The law is the kernel se3_control (numba, a batch of N vehicles per call, scalar arithmetic
+inside); Se3Controller is a thin LeafSystem around it at N = 1.
 """
 
 import dataclasses
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from drake_quad.control.base import DESIRED_SIZE, Controller
+from drake_quad.control.base import (
+    DESIRED_SIZE,
+    INVERSE_MIXER_NAMES,
+    INVERSE_MIXER_SIZE,
+    Controller,
+    inverse_mixer_parameters,
+    write_rotor_thrusts,
+)
 from drake_quad.errors import ControllerSingularityError
 from drake_quad.rotations import rotation_rows_from_euler_zxy
-from drake_quad.vehicle import STATE_SIZE, VehicleParams, inverse_mixer_matrix
+from drake_quad.vehicle import STATE_SIZE, VehicleParams
 
 # Below this |F_des| (N) or |z_B,des x x_C| the desired attitude is undefined.
 _MIN_FORCE_NORM_N = 1e-9
@@ -89,13 +99,25 @@ def _check_gains(gains: Se3Gains) -> None:
             raise ValueError(f"Se3Gains.{name} must be a finite positive number, got {value!r}")
 
 
-# ---- the law on plain floats ------------------------------------------------------------
-# numpy costs ~10 us per call on 3-vectors, and even small tuple functions (dot3, cross3) cost
-# 40% of the law's time (measured: 27 us -> 16 us per call without them), so vectors are
-# unpacked into scalars (suffixes x, y, z); the two operations needed with their derivatives
-# are functions on scalars.
+# ---- the law as a numba kernel ----------------------------------------------------------
+# Vectors are unpacked into scalars (suffixes x, y, z); the two operations needed with their
+# derivatives are functions on scalars.
+
+# Layout of one row of se3_control's params (se3_parameters builds it): the vehicle model, the
+# gains, then the inverse mixer row by row.
+SE3_PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "k_p", "k_v", "k_R", "k_w", "I_xx_kg_m2",
+                       "I_yy_kg_m2", "I_zz_kg_m2") + INVERSE_MIXER_NAMES
+SE3_PARAMETER_SIZE = len(SE3_PARAMETER_NAMES)
+_SE3_MIXER_OFFSET = SE3_PARAMETER_SIZE - INVERSE_MIXER_SIZE
+# Width of se3_control's force_estimate: [f_ext_hat_W (N), fdot (N/s), fddot (N/s^2)], all in W.
+FORCE_ESTIMATE_SIZE = 9
+# se3_terms' status: the law is defined, |F_des| is (nearly) zero, z_B,des is parallel to x_C.
+SE3_OK = 0
+SE3_ZERO_FORCE = 1
+SE3_UNDEFINED_HEADING = 2
 
 
+@numba.njit(cache=True)
 def _normalize_with_derivatives(ux, uy, uz, udx, udy, udz, uddx, uddy, uddz):
     """Returns |u|, then n = u/|u| and its first two time derivatives (9 floats), given u's.
 
@@ -119,6 +141,7 @@ def _normalize_with_derivatives(ux, uy, uz, udx, udy, udz, uddx, uddy, uddz):
     )
 
 
+@numba.njit(cache=True)
 def _cross_with_derivatives(ax, ay, az, adx, ady, adz, addx, addy, addz,
                             bx, by, bz, bdx, bdy, bdz, bddx, bddy, bddz):
     """Returns c = a x b, c_dot = a_dot x b + a x b_dot, c_ddot = a_ddot x b + 2 a_dot x b_dot + a x b_ddot."""
@@ -135,19 +158,33 @@ def _cross_with_derivatives(ax, ay, az, adx, ady, adz, addx, addy, addz,
     )
 
 
-def _se3_terms(state, desired, m, g, k_p, k_v, k_R, k_w, I_xx, I_yy, I_zz,
-               fhx=0.0, fhy=0.0, fhz=0.0, fdx=0.0, fdy=0.0, fdz=0.0, fddx=0.0, fddy=0.0, fddz=0.0):
-    """The whole control law on floats. state: 12 floats; desired: 18 floats (flight_log layout);
-    fh*: the external-force estimate f_ext_hat_W (N), fd*, fdd*: its first and second time
-    derivatives (N/s, N/s^2); all 0 without an estimator.
+@numba.njit(cache=True)
+def se3_terms(state, desired, force_estimate, params):
+    """The whole control law for one vehicle (module docstring).
 
-    Returns (u1 (N), M_x, M_y, M_z (N m, body frame), Psi, e_R_B (3-tuple), R_des columns
-    (x_B,des, y_B,des, z_B,des in W), their first and second time derivatives (same layout),
-    w_des and wdot_des (rad/s, rad/s^2, desired body frame)).
+    Args:
+        state: (12,) plant state (drake_quad.vehicle layout).
+        desired: (18,) reference (drake_quad.control.base layout).
+        force_estimate: (9,) [f_ext_hat_W (N), its first (N/s) and second (N/s^2) time
+            derivatives], world frame; zeros without an estimator.
+        params: (SE3_PARAMETER_SIZE,) a row of se3_parameters().
+
+    Returns:
+        (status (SE3_OK, SE3_ZERO_FORCE or SE3_UNDEFINED_HEADING; the other entries are
+        meaningless unless SE3_OK), u1 (N), M_x, M_y, M_z (N m, body frame), Psi, e_R_B
+        (3-tuple), R_des columns (x_B,des, y_B,des, z_B,des in W), their first and second time
+        derivatives (same layout), w_des and wdot_des (rad/s, rad/s^2, desired body frame)).
     """
+    m, g, k_p, k_v, k_R, k_w = params[0], params[1], params[2], params[3], params[4], params[5]
+    I_xx, I_yy, I_zz = params[6], params[7], params[8]
     px, py, pz, vx, vy, vz, phi, theta, psi, wx, wy, wz = state
     (pdx, pdy, pdz, vdx, vdy, vdz, adx, ady, adz, jdx, jdy, jdz, sdx, sdy, sdz,
      psi_d, psi_d_dot, psi_d_ddot) = desired
+    fhx, fhy, fhz = force_estimate[0], force_estimate[1], force_estimate[2]
+    fdx, fdy, fdz = force_estimate[3], force_estimate[4], force_estimate[5]
+    fddx, fddy, fddz = force_estimate[6], force_estimate[7], force_estimate[8]
+    zero3 = (0.0, 0.0, 0.0)
+    undefined = (zero3, zero3, zero3)
 
     # R_WB; its columns are b1 = x_B, b2 = y_B, b3 = z_B expressed in W.
     (b1x, b2x, b3x), (b1y, b2y, b3y), (b1z, b2z, b3z) = rotation_rows_from_euler_zxy(phi, theta, psi)
@@ -183,10 +220,7 @@ def _se3_terms(state, desired, m, g, k_p, k_v, k_R, k_w, I_xx, I_yy, I_zz,
     # z_B,des = F_des / |F_des| and its derivatives.
     F_norm = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)
     if not F_norm > _MIN_FORCE_NORM_N:
-        raise Se3ControllerSingularityError(
-            f"se3_controller: |F_des| = {F_norm!r} N, the desired thrust direction is undefined "
-            f"(state={list(state)}, desired={list(desired)})"
-        )
+        return (SE3_ZERO_FORCE, 0.0, 0.0, 0.0, 0.0, 0.0, zero3, undefined, undefined, undefined, zero3, zero3)
     _, zx, zy, zz, zdx, zdy, zdz, zddx, zddy, zddz = _normalize_with_derivatives(
         Fx, Fy, Fz, Fdx, Fdy, Fdz, Fddx, Fddy, Fddz)
 
@@ -200,11 +234,10 @@ def _se3_terms(state, desired, m, g, k_p, k_v, k_R, k_w, I_xx, I_yy, I_zz,
         -cy * psi_d_ddot - cx * psi_d_dot2, cx * psi_d_ddot - cy * psi_d_dot2, 0.0)
     n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     if not n_norm > _MIN_HEADING_CROSS_NORM:
-        raise Se3ControllerSingularityError(
-            f"se3_controller: z_B,des = {(zx, zy, zz)} is parallel to x_C = {(cx, cy, 0.0)} "
-            f"(psi_d = {psi_d!r} rad); the desired heading is undefined"
-        )
-    _, yx, yy, yz, ydx, ydy, ydz, yddx, yddy, yddz = _normalize_with_derivatives(*n)
+        return (SE3_UNDEFINED_HEADING, 0.0, 0.0, 0.0, 0.0, 0.0, zero3, undefined, undefined, undefined,
+                zero3, zero3)
+    _, yx, yy, yz, ydx, ydy, ydz, yddx, yddy, yddz = _normalize_with_derivatives(
+        n[0], n[1], n[2], n[3], n[4], n[5], n[6], n[7], n[8])
     xx, xy, xz, xdx, xdy, xdz, xddx, xddy, xddz = _cross_with_derivatives(
         yx, yy, yz, ydx, ydy, ydz, yddx, yddy, yddz, zx, zy, zz, zdx, zdy, zdz, zddx, zddy, zddz)
 
@@ -247,28 +280,73 @@ def _se3_terms(state, desired, m, g, k_p, k_v, k_R, k_w, I_xx, I_yy, I_zz,
           - I_yy * (wz * wb1 - wx * wb3 - wdb2))
     Mz = (-k_R * eR3 - k_w * (wz - wb3) + (I_yy - I_xx) * wx * wy
           - I_zz * (wx * wb2 - wy * wb1 - wdb3))
-    return (u1, Mx, My, Mz, psi_error, (eR1, eR2, eR3),
+    return (SE3_OK, u1, Mx, My, Mz, psi_error, (eR1, eR2, eR3),
             ((xx, xy, xz), (yx, yy, yz), (zx, zy, zz)),
             ((xdx, xdy, xdz), (ydx, ydy, ydz), (zdx, zdy, zdz)),
             ((xddx, xddy, xddz), (yddx, yddy, yddz), (zddx, zddy, zddz)),
             (w1, w2, w3), (wd1, wd2, wd3))
 
 
-def _law_constants(vehicle: VehicleParams, gains: Se3Gains):
+@numba.njit(cache=True)
+def se3_control(state, desired, force_estimate, params, rotor_thrusts_N, attitude_error):
+    """The SE(3) law for a batch of N vehicles: rotor thrusts and attitude error.
+
+    Args:
+        state: (N, 12) plant states (drake_quad.vehicle layout: p_WB (m), v_WB (m/s) in W,
+            Z-X-Y Euler angles (rad), w_WB_B (rad/s)).
+        desired: (N, 18) references (drake_quad.control.base layout).
+        force_estimate: (N, FORCE_ESTIMATE_SIZE) [f_ext_hat_W (N), fdot (N/s), fddot (N/s^2)]
+            in W; zeros without an estimator.
+        params: (N, SE3_PARAMETER_SIZE) rows of se3_parameters().
+        rotor_thrusts_N: (N, 4) output, the inverse mixer of [u1, M_B] (N), unsaturated.
+        attitude_error: (N,) output, Psi = 1/2 tr(I - R_des^T R), dimensionless.
+
+    Returns:
+        -1, or the index of the first vehicle whose desired attitude is undefined (se3_terms'
+        status is not SE3_OK); its outputs and those after it are not written.
+    """
+    for i in range(state.shape[0]):
+        terms = se3_terms(state[i], desired[i], force_estimate[i], params[i])
+        if terms[0] != SE3_OK:
+            return i
+        write_rotor_thrusts(params[i], _SE3_MIXER_OFFSET, terms[1], terms[2], terms[3], terms[4],
+                            rotor_thrusts_N[i])
+        attitude_error[i] = terms[5]
+    return -1
+
+
+def se3_parameters(vehicle: VehicleParams, gains: Se3Gains) -> np.ndarray:
+    """One row (SE3_PARAMETER_SIZE,) of se3_control's params: [m (kg), g (m/s^2), k_p, k_v,
+    k_R, k_w, I_xx, I_yy, I_zz (kg m^2), inverse mixer (4x4, row-major)]."""
+    vehicle.validate()
+    _check_gains(gains)
     I_xx, I_yy, I_zz = (float(v) for v in vehicle.inertia_kg_m2)
-    return (float(vehicle.mass_kg), float(vehicle.gravity_m_s2), float(gains.k_p), float(gains.k_v),
-            float(gains.k_R), float(gains.k_w), I_xx, I_yy, I_zz)
+    head = [vehicle.mass_kg, vehicle.gravity_m_s2, gains.k_p, gains.k_v, gains.k_R, gains.k_w, I_xx, I_yy, I_zz]
+    return np.concatenate([np.array(head, dtype=float), inverse_mixer_parameters(vehicle)])
 
 
-def _as_floats(values, size: int, name: str):
+def _as_array(values, size: int, name: str) -> np.ndarray:
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.shape != (size,):
         raise ValueError(f"se3_controller: {name} must have {size} entries, got {values.shape[0]}")
-    return values.tolist()
+    return values
 
 
-def _columns_to_matrix(columns) -> np.ndarray:
-    return np.array(columns, dtype=float).T
+def _singularity_error(status: int, state, desired, force_estimate, params) -> Se3ControllerSingularityError:
+    """The error for a status of se3_terms other than SE3_OK, with the numbers that caused it."""
+    m, g, k_p, k_v = params[0], params[1], params[2], params[3]
+    F_des = (-k_p * (state[0:3] - desired[0:3]) - k_v * (state[3:6] - desired[3:6])
+             + m * desired[6:9] - force_estimate[0:3])
+    F_des[2] += m * g
+    if status == SE3_ZERO_FORCE:
+        return Se3ControllerSingularityError(
+            f"se3_controller: |F_des| = {float(np.linalg.norm(F_des))!r} N, the desired thrust direction "
+            f"is undefined (state={state.tolist()}, desired={desired.tolist()})")
+    psi_d = float(desired[15])
+    return Se3ControllerSingularityError(
+        f"se3_controller: z_B,des = {tuple((F_des / np.linalg.norm(F_des)).tolist())} is parallel to "
+        f"x_C = {(math.cos(psi_d), math.sin(psi_d), 0.0)} (psi_d = {psi_d!r} rad); the desired heading "
+        f"is undefined")
 
 
 def desired_attitude_and_derivatives(state, desired, *, vehicle: VehicleParams, gains: Se3Gains | None = None,
@@ -289,21 +367,27 @@ def desired_attitude_and_derivatives(state, desired, *, vehicle: VehicleParams, 
         dict with R_des, Rdot_des (1/s), Rddot_des (1/s^2) (3x3 arrays, columns x, y, z of the
         desired body frame in W), w_des, wdot_des (rad/s, rad/s^2, in the desired frame), e_R,
         Psi, u1 (N) and M_B (N m).
+
+    Raises:
+        Se3ControllerSingularityError: F_des = 0, or z_B,des parallel to x_C.
     """
     gains = Se3Gains() if gains is None else gains
-    s = _as_floats(state, STATE_SIZE, "state")
-    d = _as_floats(desired, DESIRED_SIZE, "desired")
-    f_hat = [] if external_force_estimate_W_N is None else _as_floats(
-        external_force_estimate_W_N, 3, "external_force_estimate_W_N")
+    params = se3_parameters(vehicle, gains)
+    state = _as_array(state, STATE_SIZE, "state")
+    desired = _as_array(desired, DESIRED_SIZE, "desired")
+    force_estimate = np.zeros(FORCE_ESTIMATE_SIZE)
+    if external_force_estimate_W_N is not None:
+        force_estimate[0:3] = _as_array(external_force_estimate_W_N, 3, "external_force_estimate_W_N")
     if external_force_estimate_rates is not None:
-        f_hat = (f_hat or [0.0, 0.0, 0.0]) + _as_floats(
-            external_force_estimate_rates, 6, "external_force_estimate_rates")
-    u1, M_x, M_y, M_z, psi_error, e_R, R, R_dot, R_ddot, w_des, wdot_des = _se3_terms(
-        s, d, *_law_constants(vehicle, gains), *f_hat)
+        force_estimate[3:9] = _as_array(external_force_estimate_rates, 6, "external_force_estimate_rates")
+    (status, u1, M_x, M_y, M_z, psi_error, e_R, R, R_dot, R_ddot, w_des,
+     wdot_des) = se3_terms(state, desired, force_estimate, params)
+    if status != SE3_OK:
+        raise _singularity_error(status, state, desired, force_estimate, params)
     return {
-        "R_des": _columns_to_matrix(R),
-        "Rdot_des": _columns_to_matrix(R_dot),
-        "Rddot_des": _columns_to_matrix(R_ddot),
+        "R_des": np.array(R, dtype=float).T,
+        "Rdot_des": np.array(R_dot, dtype=float).T,
+        "Rddot_des": np.array(R_ddot, dtype=float).T,
         "w_des": np.array(w_des),
         "wdot_des": np.array(wdot_des),
         "e_R": np.array(e_R),
@@ -342,9 +426,12 @@ class Se3Controller(Controller):
         _check_gains(gains)
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains)
-        self._constants = _law_constants(self._vehicle, self._gains)
-        inverse_mixer = np.asarray(inverse_mixer_matrix(self._vehicle), dtype=float)
-        self._inverse_mixer_rows = tuple(tuple(row) for row in inverse_mixer.tolist())
+        self._params = se3_parameters(self._vehicle, self._gains)[np.newaxis]
+        # Scratch rows for the kernel (batch of one), reused on every evaluation.
+        self._no_force_estimate = np.zeros((1, FORCE_ESTIMATE_SIZE))
+        self._force_estimate = np.zeros((1, FORCE_ESTIMATE_SIZE))
+        self._rotor_thrusts = np.zeros((1, 4))
+        self._attitude_error = np.zeros(1)
         self._force_estimate_port = self.DeclareVectorInputPort("external_force_estimate", 3)
         self._force_estimate_rates_port = self.DeclareVectorInputPort("external_force_estimate_rates", 6)
 
@@ -360,30 +447,24 @@ class Se3Controller(Controller):
         return self._force_estimate_rates_port
 
     def _law(self, context):
-        """Runs the control law; returns (rotor thrusts (4 floats, N), Psi)."""
-        state = self._state_port.Eval(context).tolist()
-        desired = self._desired_port.Eval(context).tolist()
-        force_port = self._force_estimate_port
-        if force_port.HasValue(context):
-            estimate = force_port.Eval(context).tolist()
+        """Runs se3_control on this context's inputs into the scratch outputs."""
+        state = self._state_port.Eval(context)[np.newaxis]
+        desired = self._desired_port.Eval(context)[np.newaxis]
+        force_estimate = self._no_force_estimate
+        if self._force_estimate_port.HasValue(context):
+            force_estimate = self._force_estimate
+            force_estimate[0, 0:3] = self._force_estimate_port.Eval(context)
             rates_port = self._force_estimate_rates_port
-            if rates_port.HasValue(context):
-                estimate += rates_port.Eval(context).tolist()
-            u1, M_x, M_y, M_z, psi_error = _se3_terms(
-                state, desired, *self._constants, *estimate)[:5]
-        else:
-            u1, M_x, M_y, M_z, psi_error = _se3_terms(state, desired, *self._constants)[:5]
-        r0, r1, r2, r3 = self._inverse_mixer_rows
-        thrusts = (
-            r0[0] * u1 + r0[1] * M_x + r0[2] * M_y + r0[3] * M_z,
-            r1[0] * u1 + r1[1] * M_x + r1[2] * M_y + r1[3] * M_z,
-            r2[0] * u1 + r2[1] * M_x + r2[2] * M_y + r2[3] * M_z,
-            r3[0] * u1 + r3[1] * M_x + r3[2] * M_y + r3[3] * M_z,
-        )
-        return thrusts, psi_error
+            force_estimate[0, 3:9] = rates_port.Eval(context) if rates_port.HasValue(context) else 0.0
+        if se3_control(state, desired, force_estimate, self._params, self._rotor_thrusts,
+                       self._attitude_error) >= 0:
+            status = se3_terms(state[0], desired[0], force_estimate[0], self._params[0])[0]
+            raise _singularity_error(status, state[0], desired[0], force_estimate[0], self._params[0])
 
     def CalcRotorThrusts(self, context, output: BasicVector):
-        output.SetFromVector(self._law(context)[0])
+        self._law(context)
+        output.SetFromVector(self._rotor_thrusts[0])
 
     def CalcAttitudeError(self, context, output: BasicVector):
-        output.SetAtIndex(0, self._law(context)[1])
+        self._law(context)
+        output.SetAtIndex(0, self._attitude_error[0])

@@ -19,8 +19,8 @@ The map is singular at cos(phi) = 0; below |cos(phi)| < EULER_SINGULARITY_COS_PH
 |phi| within 1e-6 rad of pi/2) the plant raises EulerSingularityError instead of returning
 inf or NaN. A flight that gets there has lost control anyway (90 degrees of roll).
 
-Rotor layout and mixer (drake_quad.vehicle.mixer_matrix: "+" or "x"; shown here for the "+"
-configuration of Mellinger and Kumar 2011, Fig. 1 and eq. 1):
+Rotor layout and mixer (drake_quad.vehicle.mixer_matrix: "+" or "x"; written out here for the
+"+" configuration of Mellinger and Kumar 2011, Fig. 1 and eq. 1):
     rotor 1 on +x_B, rotor 2 on +y_B, rotor 3 on -x_B, rotor 4 on -y_B, each at distance d
     (arm_length_m) from the centre of mass, all thrusting along +z_B. Rotors 1 and 3 spin about
     -z_B (clockwise seen from above), rotors 2 and 4 about +z_B (counter-clockwise); each
@@ -38,14 +38,104 @@ thrusts in the same order, which tests/test_plant.py checks derivative by deriva
 import dataclasses
 import math
 
+import numba
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_quad.errors import EulerSingularityError
-from drake_quad.vehicle import STATE_SIZE, VehicleParams, mixer_matrix
+from drake_quad.vehicle import LAYOUTS, STATE_SIZE, VehicleParams
 
 # |cos(phi)| below which the Z-X-Y Euler-rate map counts as singular (see the module docstring).
 EULER_SINGULARITY_COS_PHI = 1e-6
+
+# Layout of one row of quadrotor_derivatives' params (plant_parameters builds it).
+PLANT_PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "arm_length_m", "drag_torque_coefficient_m",
+                         "I_xx_kg_m2", "I_yy_kg_m2", "I_zz_kg_m2", "rotor_thrust_min_N",
+                         "rotor_thrust_max_N", "layout_cos", "layout_sin")
+PLANT_PARAMETER_SIZE = len(PLANT_PARAMETER_NAMES)
+
+
+def plant_parameters(params: VehicleParams) -> np.ndarray:
+    """One row (PLANT_PARAMETER_SIZE,) of quadrotor_derivatives' params for a vehicle.
+
+    [m (kg), g (m/s^2), d (m), c_tf (m), I_xx, I_yy, I_zz (kg m^2), f_min, f_max (N),
+    cos(alpha_0), sin(alpha_0)]; a missing thrust limit is -inf / +inf, so clipping to it
+    changes nothing; alpha_0 is rotor 1's angle from +x_B (drake_quad.vehicle.LAYOUTS: 0 for
+    "+", 45 degrees for "x").
+    """
+    params.validate()
+    I_xx, I_yy, I_zz = (float(v) for v in params.inertia_kg_m2)
+    low = -math.inf if params.rotor_thrust_min_N is None else float(params.rotor_thrust_min_N)
+    high = math.inf if params.rotor_thrust_max_N is None else float(params.rotor_thrust_max_N)
+    alpha_0 = LAYOUTS[params.layout]
+    # Exactly 1 and 0 for "+", so its moments are bit-for-bit d (f2 - f4) and d (f3 - f1).
+    layout_cos, layout_sin = (1.0, 0.0) if alpha_0 == 0.0 else (math.cos(alpha_0), math.sin(alpha_0))
+    return np.array([params.mass_kg, params.gravity_m_s2, params.arm_length_m,
+                     params.drag_torque_coefficient_m, I_xx, I_yy, I_zz, low, high, layout_cos, layout_sin],
+                    dtype=float)
+
+
+@numba.njit(cache=True)
+def quadrotor_derivatives(state, rotor_thrusts_N, external_force_W_N, params, derivatives):
+    """The plant's equations of motion (module docstring) for a batch of N vehicles.
+
+    Args:
+        state: (N, 12) [p_WB (m), v_WB (m/s), phi, theta, psi (rad, Z-X-Y), w_WB_B (rad/s)].
+        rotor_thrusts_N: (N, 4) commanded rotor thrusts [f1..f4] (N), clipped here to each
+            vehicle's [f_min, f_max].
+        external_force_W_N: (N, 3) f_ext_W on the centre of mass (N, world frame).
+        params: (N, PLANT_PARAMETER_SIZE) rows of plant_parameters().
+        derivatives: (N, 12) output, d/dt state in the same layout.
+
+    Returns:
+        -1, or the index of the first vehicle at the Euler singularity |cos(phi)| <
+        EULER_SINGULARITY_COS_PHI; that vehicle's derivatives (and the ones after it) are not
+        written.
+    """
+    for i in range(state.shape[0]):
+        m, g, d, c = params[i, 0], params[i, 1], params[i, 2], params[i, 3]
+        I_xx, I_yy, I_zz, f_min, f_max = params[i, 4], params[i, 5], params[i, 6], params[i, 7], params[i, 8]
+        cos_a, sin_a = params[i, 9], params[i, 10]
+        vx, vy, vz = state[i, 3], state[i, 4], state[i, 5]
+        phi, theta, psi = state[i, 6], state[i, 7], state[i, 8]
+        wx, wy, wz = state[i, 9], state[i, 10], state[i, 11]
+        f1 = min(max(rotor_thrusts_N[i, 0], f_min), f_max)
+        f2 = min(max(rotor_thrusts_N[i, 1], f_min), f_max)
+        f3 = min(max(rotor_thrusts_N[i, 2], f_min), f_max)
+        f4 = min(max(rotor_thrusts_N[i, 3], f_min), f_max)
+
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        if abs(cphi) < EULER_SINGULARITY_COS_PHI:
+            return i
+        cth, sth = math.cos(theta), math.sin(theta)
+        cpsi, spsi = math.cos(psi), math.sin(psi)
+
+        # Mixer (module docstring; drake_quad.vehicle for the layouts): rotor i at
+        # d [cos(alpha_i), sin(alpha_i), 0], alpha_i = alpha_0 + (i - 1) 90 degrees, so
+        # M_x = sum p_i,y f_i and M_y = -sum p_i,x f_i are:
+        u1 = f1 + f2 + f3 + f4
+        Mx = d * (cos_a * (f2 - f4) + sin_a * (f1 - f3))
+        My = d * (cos_a * (f3 - f1) + sin_a * (f2 - f4))
+        Mz = c * (f1 - f2 + f3 - f4)
+
+        # Newton: vdot = (u1 z_B + f_ext_W) / m - g z_W, z_B the third column of R_WB.
+        inv_m = 1.0 / m
+        derivatives[i, 0], derivatives[i, 1], derivatives[i, 2] = vx, vy, vz
+        derivatives[i, 3] = (u1 * (cpsi * sth + spsi * sphi * cth) + external_force_W_N[i, 0]) * inv_m
+        derivatives[i, 4] = (u1 * (spsi * sth - cpsi * sphi * cth) + external_force_W_N[i, 1]) * inv_m
+        derivatives[i, 5] = (u1 * (cphi * cth) + external_force_W_N[i, 2]) * inv_m - g
+
+        # Z-X-Y Euler rates from body rates, closed-form inverse of the seed's W matrix.
+        psidot = (cth * wz - sth * wx) / cphi
+        derivatives[i, 6] = cth * wx + sth * wz
+        derivatives[i, 7] = wy - sphi * psidot
+        derivatives[i, 8] = psidot
+
+        # Euler: I wdot = M - w x (I w), I diagonal.
+        derivatives[i, 9] = (Mx - (I_zz - I_yy) * wy * wz) / I_xx
+        derivatives[i, 10] = (My - (I_xx - I_zz) * wz * wx) / I_yy
+        derivatives[i, 11] = (Mz - (I_yy - I_xx) * wx * wy) / I_zz
+    return -1
 
 
 class QuadrotorPlant(LeafSystem):
@@ -65,6 +155,8 @@ class QuadrotorPlant(LeafSystem):
     port is neither connected nor fixed, the force is zero.
     state: the 12-vector continuous state (DeclareStateOutputPort: no direct feedthrough, so a
     feedthrough controller closes the loop without an algebraic loop).
+
+    The derivatives are quadrotor_derivatives() at a batch of one vehicle.
     """
 
     def __init__(self, *, params: VehicleParams | None = None):
@@ -75,19 +167,10 @@ class QuadrotorPlant(LeafSystem):
         self._params = dataclasses.replace(
             params, inertia_kg_m2=[float(v) for v in params.inertia_kg_m2]
         )
-        p = self._params
-        # Constants hoisted out of the calc method.
-        self._m = float(p.mass_kg)
-        self._inv_m = 1.0 / self._m
-        self._g = float(p.gravity_m_s2)
-        # Rows M_x, M_y of the mixer (drake_quad.vehicle: "+" or "x" layout) and c_tf.
-        mixer = mixer_matrix(p).tolist()
-        self._mx_row, self._my_row = tuple(mixer[1]), tuple(mixer[2])
-        self._c = float(p.drag_torque_coefficient_m)
-        self._Ix, self._Iy, self._Iz = p.inertia_kg_m2
-        self._f_min = -math.inf if p.rotor_thrust_min_N is None else float(p.rotor_thrust_min_N)
-        self._f_max = math.inf if p.rotor_thrust_max_N is None else float(p.rotor_thrust_max_N)
-        self._saturate = p.has_thrust_limits
+        self._kernel_params = plant_parameters(self._params)[np.newaxis]
+        # Scratch rows for the kernel, reused on every evaluation.
+        self._no_force = np.zeros((1, 3))
+        self._derivatives = np.zeros((1, STATE_SIZE))
 
         self._rotor_thrusts_port = self.DeclareVectorInputPort("rotor_thrusts", 4)
         self._external_force_port = self.DeclareVectorInputPort("external_force", 3)
@@ -117,57 +200,19 @@ class QuadrotorPlant(LeafSystem):
         return plant
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        (x, y, z, vx, vy, vz, phi, theta, psi, wx, wy, wz) = (
-            context.get_continuous_state_vector().CopyToVector().tolist()
-        )
-        f1, f2, f3, f4 = self._rotor_thrusts_port.Eval(context).tolist()
-        if self._saturate:
-            lo, hi = self._f_min, self._f_max
-            f1 = min(max(f1, lo), hi)
-            f2 = min(max(f2, lo), hi)
-            f3 = min(max(f3, lo), hi)
-            f4 = min(max(f4, lo), hi)
+        state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        thrusts = self._rotor_thrusts_port.Eval(context)[np.newaxis]
         force_port = self._external_force_port
-        if force_port.HasValue(context):
-            fx, fy, fz = force_port.Eval(context).tolist()
-        else:
-            fx = fy = fz = 0.0
+        force = force_port.Eval(context)[np.newaxis] if force_port.HasValue(context) else self._no_force
+        if quadrotor_derivatives(state, thrusts, force, self._kernel_params, self._derivatives) >= 0:
+            self._raise_singularity(context, state[0])
+        derivatives.SetFromVector(self._derivatives[0])
 
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        if abs(cphi) < EULER_SINGULARITY_COS_PHI:
-            raise EulerSingularityError(
-                f"QuadrotorPlant: Z-X-Y Euler singularity at t = {context.get_time():.9g} s, "
-                f"|cos(phi)| = {abs(cphi):.3g} < {EULER_SINGULARITY_COS_PHI:g} (phi = {phi!r} rad); "
-                f"state [x,y,z, xdot,ydot,zdot, phi,theta,psi, p,q,r] = "
-                f"{[x, y, z, vx, vy, vz, phi, theta, psi, wx, wy, wz]!r}"
-            )
-        cth, sth = math.cos(theta), math.sin(theta)
-        cpsi, spsi = math.cos(psi), math.sin(psi)
-
-        # Mixer (module docstring): collective thrust and body moments.
-        a, b = self._mx_row, self._my_row
-        u1 = f1 + f2 + f3 + f4
-        Mx = a[0] * f1 + a[1] * f2 + a[2] * f3 + a[3] * f4
-        My = b[0] * f1 + b[1] * f2 + b[2] * f3 + b[3] * f4
-        Mz = self._c * (f1 - f2 + f3 - f4)
-
-        # Newton: vdot = (u1 z_B + f_ext_W) / m - g z_W, z_B the third column of R_WB.
-        inv_m = self._inv_m
-        ax = (u1 * (cpsi * sth + spsi * sphi * cth) + fx) * inv_m
-        ay = (u1 * (spsi * sth - cpsi * sphi * cth) + fy) * inv_m
-        az = (u1 * (cphi * cth) + fz) * inv_m - self._g
-
-        # Z-X-Y Euler rates from body rates, closed-form inverse of the seed's W matrix.
-        phidot = cth * wx + sth * wz
-        psidot = (cth * wz - sth * wx) / cphi
-        thetadot = wy - sphi * psidot
-
-        # Euler: I wdot = M - w x (I w), I diagonal.
-        Ix, Iy, Iz = self._Ix, self._Iy, self._Iz
-        wxdot = (Mx - (Iz - Iy) * wy * wz) / Ix
-        wydot = (My - (Ix - Iz) * wz * wx) / Iy
-        wzdot = (Mz - (Iy - Ix) * wx * wy) / Iz
-
-        derivatives.SetFromVector(
-            np.array([vx, vy, vz, ax, ay, az, phidot, thetadot, psidot, wxdot, wydot, wzdot])
+    @staticmethod
+    def _raise_singularity(context, state):
+        phi = float(state[6])
+        raise EulerSingularityError(
+            f"QuadrotorPlant: Z-X-Y Euler singularity at t = {context.get_time():.9g} s, "
+            f"|cos(phi)| = {abs(math.cos(phi)):.3g} < {EULER_SINGULARITY_COS_PHI:g} (phi = {phi!r} rad); "
+            f"state [x,y,z, xdot,ydot,zdot, phi,theta,psi, p,q,r] = {state.tolist()!r}"
         )
