@@ -332,6 +332,15 @@ def _unwrap_optional(tp):
     return tp
 
 
+def _schema_fields(schema):
+    """{field name: type} of a dataclass, or of a pydrake class that lists its `__fields__`
+    for YAML (e.g. SimulatorConfig); None for anything else."""
+    if dataclasses.is_dataclass(schema):
+        return typing.get_type_hints(schema)
+    fields = getattr(schema, "__fields__", None) if isinstance(schema, type) else None
+    return None if fields is None else {f.name: f.type for f in fields}
+
+
 def _check_keys(data, schema, key_path, describe):
     """Raises `describe(message)` for the first key in `data` unknown to dataclass `schema`,
     or the first scalar of the wrong type."""
@@ -339,13 +348,13 @@ def _check_keys(data, schema, key_path, describe):
     if unwrapped is not schema and data is None:
         return
     schema = unwrapped
-    if dataclasses.is_dataclass(schema):
+    hints = _schema_fields(schema)
+    if hints is not None:
         if data is None:
             return
         if not isinstance(data, dict):
             raise describe(f"'{key_path or '<top level>'}' must be a mapping of keys, "
                            f"got {type(data).__name__} {data!r}")
-        hints = typing.get_type_hints(schema)
         for key, value in data.items():
             if key not in hints:
                 where = f"{key_path}.{key}" if key_path else str(key)

@@ -67,8 +67,8 @@ def benchmark_flight(scenario_path, *, repeats=3):
     duration = flight_duration_s(scenario, the_plan.trajectory.end_time())
     runs = [simulate(scenario, the_plan, world, duration_s=duration)[2] for _ in range(repeats)]
     wall = float(np.median([r.wall_time_s for r in runs]))
-    cpp = benchmark_drake_cpp_hover(duration, accuracy=scenario.simulation.accuracy,
-                                    max_step_s=scenario.simulation.max_step_s)
+    cpp = benchmark_drake_cpp_hover(duration, accuracy=scenario.simulator_config.accuracy,
+                                    max_step_s=scenario.simulator_config.max_step_size)
     return {"sim_duration_s": duration, "wall_time_s": wall, "realtime_factor": duration / wall,
             "steps": runs[0].integrator.steps,
             "derivative_evaluations": runs[0].integrator.derivative_evaluations,

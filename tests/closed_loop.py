@@ -138,7 +138,7 @@ def fly_seed_case1(make_controller):
                          perturbation.euler_zxy_rad, perturbation.body_rates_rad_s])
     vehicle = scenario.vehicle
     log = simulate(make_controller(vehicle), vehicle, x0, trajectory.end_time(),
-                   trajectory=trajectory, trajectory_yaw=0.0, accuracy=scenario.simulation.accuracy)
+                   trajectory=trajectory, trajectory_yaw=0.0, accuracy=scenario.simulator_config.accuracy)
     return log, world
 
 

@@ -68,7 +68,9 @@ def _assert_valid_scenario(scenario: Scenario):
         if point is not None:
             assert len(point) == 3 and all(math.isfinite(v) for v in point)
     assert scenario.world and scenario.name
-    assert scenario.simulation.max_step_s > 0 and math.isfinite(scenario.simulation.max_step_s)
+    config = scenario.simulator_config
+    assert config.max_step_size > 0 and math.isfinite(config.max_step_size)
+    assert config.accuracy > 0 and math.isfinite(config.accuracy)
 
 
 def test_scenarios_are_found():

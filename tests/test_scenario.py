@@ -2,10 +2,16 @@
 
 import math
 import pathlib
+import pickle
+import types
 
+import numpy as np
 import pytest
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_quad.errors import ScenarioError
+from drake_quad.planning.world import load_world
+from drake_quad.simulation.flight import simulate
 from drake_quad.simulation.scenario import SEED_FORCE_PULSES, load_scenario
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
@@ -48,7 +54,7 @@ def _write(tmp_path, text, name="bad.yaml"):
     ("world: {seed}\nforces:\n  - {{t_start_s: 3, t_end_s: 1, force_W_N: [0, 0, 1]}}\n",
      "forces[0]"),
     ("world: {seed}\ncontroller: pid\n", "controller"),
-    ("world: {seed}\nsimulation: {{integrator: euler_forward}}\n", "simulation.integrator"),
+    ("world: {seed}\nsimulation: {{integrator: euler_forward}}\n", "'simulation.integrator' is 'euler_forward'"),
     ("world: {seed}\nstart: [1, 2]\n", "start"),
     ("world: no_such_world.yaml\n", "no_such_world.yaml"),
     ("gains: {{k_p: 1.0}}\n", "'world'"),
@@ -77,3 +83,71 @@ def test_hostile_scenario_bytes_name_the_file(tmp_path, content, expected):
         load_scenario(path)
     for part in [str(path), *expected]:
         assert part in str(info.value)
+
+
+# Today's integrator settings as a scenario file before simulator_config spelled them.
+LEGACY_SIMULATION = ("simulation:\n  integrator: runge_kutta5\n  accuracy: 1.0e-5\n"
+                     "  max_step_s: 0.02\n  hover_s: 2.0\n")
+
+
+def test_bundled_scenarios_set_drakes_simulator_config():
+    for name in ("seed_case1", "seed_case2", "seed_case2_fast"):
+        config = load_scenario(WORLDS / f"{name}.yaml").simulator_config
+        assert (config.integration_scheme, config.accuracy, config.max_step_size,
+                config.use_error_control, config.start_time) == ("runge_kutta3", 1e-4, 0.05,
+                                                                 True, 0.0)
+
+
+def test_legacy_simulation_keys_land_on_the_simulator_config(tmp_path):
+    path = _write(tmp_path, f"world: {WORLDS / 'seed_scene.yaml'}\n" + LEGACY_SIMULATION)
+    scenario = load_scenario(path)
+    config = scenario.simulator_config
+    assert (config.integration_scheme, config.accuracy, config.max_step_size) == (
+        "runge_kutta5", 1e-5, 0.02)
+    assert scenario.simulation.hover_s == 2.0
+    # Moved, not duplicated: the legacy fields are cleared.
+    assert (scenario.simulation.integrator, scenario.simulation.accuracy,
+            scenario.simulation.max_step_s) == (None, None, None)
+
+
+def test_legacy_and_new_spellings_fly_the_same_flight(tmp_path):
+    seed = WORLDS / "seed_scene.yaml"
+    legacy = load_scenario(_write(tmp_path, f"world: {seed}\n" + LEGACY_SIMULATION, "a.yaml"))
+    current = load_scenario(_write(
+        tmp_path, f"world: {seed}\nsimulator_config: {{integration_scheme: runge_kutta5, "
+                  "accuracy: 1.0e-5, max_step_size: 0.02}\n", "b.yaml"))
+    world = load_world(seed)
+    point = np.array([5.0, -1.0, 3.5])
+    hover = types.SimpleNamespace(trajectory=PiecewisePolynomial(point.reshape(3, 1)),
+                                  start=point, goal=point)
+    runs = [simulate(scenario, hover, world, duration_s=0.5) for scenario in (legacy, current)]
+    (log_a, _, stats_a), (log_b, _, stats_b) = runs
+    np.testing.assert_array_equal(log_a.state, log_b.state)
+    assert stats_a.integrator.steps == stats_b.integrator.steps > 0
+    assert stats_a.integrator.name == "runge_kutta5" and stats_a.integrator.max_step_s == 0.02
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("simulation: {{integrator: runge_kutta3}}\nsimulator_config: {{integration_scheme: radau3}}\n",
+     "'simulation.integrator' and 'simulator_config.integration_scheme' set the same thing"),
+    ("simulation: {{max_step_s: -0.1}}\n", "'simulation.max_step_s' must be finite and > 0"),
+    ("simulator_config: {{integration_scheme: cenic}}\n",
+     "'simulator_config.integration_scheme' is 'cenic'; choose one of"),
+    ("simulator_config: {{accuracy: 0.0}}\n", "'simulator_config.accuracy' must be finite and > 0"),
+    ("simulator_config: {{start_time: 1.0}}\n", "'simulator_config.start_time' must be 0"),
+    ("simulator_config: {{acuracy: 1.0e-3}}\n", "unknown key 'simulator_config.acuracy'"),
+    ("simulator_config: {{max_step_size: fast}}\n", "'simulator_config.max_step_size' must be a number"),
+])
+def test_bad_simulator_settings_name_the_key(tmp_path, text, expected):
+    path = _write(tmp_path, f"world: {WORLDS / 'seed_scene.yaml'}\n" + text.format())
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value) and expected in str(info.value)
+
+
+def test_a_scenario_pickles_with_its_simulator_config():
+    scenario = load_scenario(WORLDS / "seed_case2.yaml")
+    scenario.simulator_config.accuracy = 3e-5
+    copy = pickle.loads(pickle.dumps(scenario))
+    assert copy.simulator_config.accuracy == 3e-5
+    assert copy.simulator_config.max_step_size == 0.05 and copy.forces == scenario.forces

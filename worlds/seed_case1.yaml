@@ -23,6 +23,9 @@ initial_perturbation:
   body_rates_rad_s: [0.0, 0.0, 0.0]
 forces: []
 simulation:
-  integrator: runge_kutta3
-  accuracy: 1.0e-4
   hover_s: 5.0
+# Drake's SimulatorConfig: error-controlled RK3, relative accuracy 1e-4, steps <= 0.05 s.
+simulator_config:
+  integration_scheme: runge_kutta3
+  accuracy: 1.0e-4
+  max_step_size: 0.05

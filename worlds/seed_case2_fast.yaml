@@ -18,6 +18,9 @@ forces:
   - {t_start_s: 24.8, t_end_s: 26.5, force_W_N: [3.0, 0.0, 3.0]}
   - {t_start_s: 32.0, t_end_s: 34.0, force_W_N: [-3.0, -1.5, 0.0]}
 simulation:
-  integrator: runge_kutta3
-  accuracy: 1.0e-4
   hover_s: 5.0
+# Drake's SimulatorConfig: error-controlled RK3, relative accuracy 1e-4, steps <= 0.05 s.
+simulator_config:
+  integration_scheme: runge_kutta3
+  accuracy: 1.0e-4
+  max_step_size: 0.05

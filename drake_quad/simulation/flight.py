@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -44,7 +44,7 @@ from drake_quad.simulation.log import FlightLog
 from drake_quad.simulation.metrics import (Collision, FlightMetrics, IntegratorStats,
                                            SimulationStats, flight_metrics)
 from drake_quad.simulation.plant import QuadrotorPlant
-from drake_quad.simulation.scenario import ERROR_CONTROLLED_INTEGRATORS, Scenario
+from drake_quad.simulation.scenario import LEGACY_SIMULATOR_KEYS, Scenario
 
 @dataclass
 class FlightDiagram:
@@ -157,7 +157,7 @@ class CollisionMonitor:
     the chord enters its open interior (exact slab test, Kay and Kajiya 1986), the floor when
     z <= the bounds' lowest z, the bounds when the position leaves them (the bounds are convex,
     so the end points decide). The reported time is the end of that step (its length is at most
-    `simulation.max_step_s`), the position the chord's entry point. Plain float arithmetic,
+    `simulator_config.max_step_size`), the position the chord's entry point. Plain float arithmetic,
     with a bounding-box rejection first: this runs thousands of times per flight.
     """
 
@@ -232,11 +232,14 @@ def _chord_entry(p0, p1, lo, hi):
 
 
 def _make_simulator(flight: FlightDiagram, scenario, x0):
+    legacy = [key for key in LEGACY_SIMULATOR_KEYS if getattr(scenario.simulation, key) is not None]
+    if legacy:
+        raise ScenarioError(
+            f"{scenario.name or 'scenario'}: 'simulation.{legacy[0]}' is the legacy spelling of "
+            f"'simulator_config.{LEGACY_SIMULATOR_KEYS[legacy[0]]}': set that instead, or call "
+            "Scenario.validate(), which moves it there")
     simulator = Simulator(flight.diagram)
-    sim = scenario.simulation
-    integrator = ResetIntegratorFromFlags(simulator, sim.integrator, sim.max_step_s)
-    if sim.integrator in ERROR_CONTROLLED_INTEGRATORS:
-        integrator.set_target_accuracy(sim.accuracy)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
     flight.plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
     return simulator
@@ -314,9 +317,9 @@ def simulate(scenario, plan, world, *, duration_s=None, controller_vehicle=None,
         wall_time_s=wall_time_s,
         realtime_factor=sim_duration_s / wall_time_s if wall_time_s > 0 else math.inf,
         integrator=IntegratorStats(
-            name=scenario.simulation.integrator,
-            target_accuracy=scenario.simulation.accuracy,
-            max_step_s=scenario.simulation.max_step_s,
+            name=scenario.simulator_config.integration_scheme,
+            target_accuracy=scenario.simulator_config.accuracy,
+            max_step_s=scenario.simulator_config.max_step_size,
             steps=integrator.get_num_steps_taken(),
             derivative_evaluations=integrator.get_num_derivative_evaluations()))
     return log, monitor.collision, stats

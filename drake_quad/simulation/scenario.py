@@ -10,6 +10,12 @@ The key `vehicle` takes a preset name (`vehicle: crazyflie`, drake_quad.vehicle)
 file, a mapping of VehicleParams keys (the study's vehicle with those changed), or a mapping
 with `preset:` plus keys that override the preset's. Without a `gains` key the SE(3) gains
 follow the vehicle (drake_quad.control.tuning).
+
+The integrator is Drake's own `SimulatorConfig` (key `simulator_config`), applied with
+`ApplySimulatorConfig` as Drake's examples/hardware_sim does. Scenario files written before it
+set the integrator under `simulation` (`integrator`, `accuracy`, `max_step_s`); those keys
+still load and are moved onto `simulator_config` (integration_scheme, accuracy,
+max_step_size), and giving both spellings of one setting is an error that names both keys.
 """
 
 import dataclasses
@@ -18,6 +24,7 @@ import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_quad.control.backstepping import BacksteppingGains
 from drake_quad.control.feedback_linearization import FeedbackLinearizationGains
@@ -37,11 +44,20 @@ SEED_FORCE_PULSES = (
     ForcePulse(t_start_s=32.0, t_end_s=34.0, force_W_N=[-3.0, -1.5, 0.0]),
 )
 
-# pydrake's ResetIntegratorFromFlags names; all but runge_kutta2 (fixed step = max_step_s)
-# control their error to `accuracy`.
-INTEGRATORS = ("runge_kutta2", "runge_kutta3", "runge_kutta5", "bogacki_shampine3",
-               "radau3", "implicit_euler")
-ERROR_CONTROLLED_INTEGRATORS = INTEGRATORS[1:]
+# Legacy `simulation` keys -> the SimulatorConfig field each one sets.
+LEGACY_SIMULATOR_KEYS = {"integrator": "integration_scheme", "accuracy": "accuracy",
+                         "max_step_s": "max_step_size"}
+
+
+# Drake's integration schemes less CENIC, which integrates only a MultibodyPlant named "plant".
+INTEGRATION_SCHEMES = tuple(name for name in GetIntegrationSchemes() if name != "cenic")
+
+
+def default_simulator_config() -> SimulatorConfig:
+    """The integrator of every bundled scenario: error-controlled Runge-Kutta 3 at a target
+    accuracy of 1e-4, steps of at most 0.05 s (Drake's default step cap is 0.1 s)."""
+    return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=0.05,
+                           accuracy=1e-4, use_error_control=True)
 
 
 @dataclass
@@ -60,14 +76,9 @@ class InitialPerturbation:
 
 @dataclass
 class SimulationConfig:
-    """How the Simulator integrates and how long the run lasts."""
+    """How long the run lasts, what it logs and how it is judged (the integrator is
+    Scenario.simulator_config)."""
 
-    # Integrator name for pydrake's ResetIntegratorFromFlags (one of INTEGRATORS).
-    integrator: str = "runge_kutta3"
-    # Target accuracy of error-controlled integrators (relative, dimensionless).
-    accuracy: float = 1e-4
-    # Largest step the integrator may take (s).
-    max_step_s: float = 0.05
     # Hover time after the trajectory ends (s).
     hover_s: float = 5.0
     # The run lasts at least this long after the last force pulse ends (s).
@@ -83,6 +94,12 @@ class SimulationConfig:
     goal_tolerance_m: float = 0.1
     # Recovery threshold after a force pulse: position error back under this (m).
     recovery_threshold_m: float = 0.02
+    # Legacy spellings of simulator_config.integration_scheme, .accuracy (relative,
+    # dimensionless) and .max_step_size (s); None unless an older file sets them.
+    # Scenario.validate() moves them onto simulator_config.
+    integrator: str | None = None
+    accuracy: float | None = None
+    max_step_s: float | None = None
 
 
 @dataclass
@@ -129,13 +146,35 @@ class Scenario:
     initial_perturbation: InitialPerturbation = field(default_factory=InitialPerturbation)
     # Timed external force pulses (world frame).
     forces: list[ForcePulse] = field(default_factory=list)
+    # Run length, logging and the thresholds of the metrics.
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    # Drake's Simulator settings, applied with ApplySimulatorConfig: integration_scheme (one of
+    # INTEGRATION_SCHEMES), max_step_size (s), accuracy (relative, dimensionless),
+    # use_error_control, target_realtime_rate (0: as fast as possible), start_time (s, must be
+    # 0: a flight starts at t = 0), publish_every_time_step.
+    simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     outputs: OutputConfig = field(default_factory=OutputConfig)
     # Name used in titles and summaries; defaults to the scenario file's stem.
     name: str = ""
 
+    def __getstate__(self):
+        # pydrake's SimulatorConfig does not pickle (worker processes receive scenarios); its
+        # fields do.
+        state = dict(self.__dict__)
+        config = self.simulator_config
+        state["simulator_config"] = {f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__}
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        state["simulator_config"] = SimulatorConfig(**state["simulator_config"])
+        self.__dict__.update(state)
+
     def validate(self, source="scenario"):
-        """Raises ScenarioError naming the first field whose value is out of range."""
+        """Raises ScenarioError naming the first field whose value is out of range.
+
+        Moves the legacy `simulation` integrator keys onto `simulator_config` first.
+        """
         def fail(message):
             raise ScenarioError(f"{source}: {message}")
 
@@ -151,11 +190,31 @@ class Scenario:
             fail("'initial_perturbation.euler_zxy_rad[0]' (roll) must lie in (-pi/2, pi/2), "
                  f"got {p.euler_zxy_rad[0]}")
         s = self.simulation
-        if s.integrator not in INTEGRATORS:
-            fail(f"'simulation.integrator' is {s.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
-        for key in ("accuracy", "max_step_s", "log_period_s"):
-            if not getattr(s, key) > 0:
-                fail(f"'simulation.{key}' must be > 0, got {getattr(s, key)}")
+        # The key path each simulator setting came from, for the messages below.
+        key_path = {key: f"simulator_config.{key}" for key in LEGACY_SIMULATOR_KEYS.values()}
+        for legacy, key in LEGACY_SIMULATOR_KEYS.items():
+            if getattr(s, legacy) is not None:
+                value = getattr(s, legacy)
+                if key == "integration_scheme" and not isinstance(value, str):
+                    fail(f"'simulation.{legacy}' must be a string, got {value!r}")
+                setattr(self.simulator_config, key, value)
+                setattr(s, legacy, None)
+                key_path[key] = f"simulation.{legacy}"
+        c = self.simulator_config
+        if c.integration_scheme not in INTEGRATION_SCHEMES:
+            fail(f"'{key_path['integration_scheme']}' is {c.integration_scheme!r}; choose one "
+                 f"of {', '.join(INTEGRATION_SCHEMES)}")
+        for key in ("accuracy", "max_step_size"):
+            if not (math.isfinite(getattr(c, key)) and getattr(c, key) > 0):
+                fail(f"'{key_path[key]}' must be finite and > 0, got {getattr(c, key)}")
+        if c.start_time != 0.0:
+            fail(f"'simulator_config.start_time' must be 0 (a flight starts at t = 0 s), got "
+                 f"{c.start_time}")
+        if not (math.isfinite(c.target_realtime_rate) and c.target_realtime_rate >= 0):
+            fail("'simulator_config.target_realtime_rate' must be finite and >= 0, got "
+                 f"{c.target_realtime_rate}")
+        if not s.log_period_s > 0:
+            fail(f"'simulation.log_period_s' must be > 0, got {s.log_period_s}")
         for key in ("hover_s", "settle_after_last_pulse_s", "transient_s", "goal_tolerance_m",
                     "recovery_threshold_m"):
             if not getattr(s, key) >= 0:
@@ -202,6 +261,7 @@ def load_scenario(path) -> Scenario:
         if not isinstance(data, dict):
             return data
         given["gains"] = "gains" in data
+        _reject_doubly_given_simulator_keys(data, path)
         spec = data.get("vehicle")
         if isinstance(spec, str) or (isinstance(spec, dict) and spec.get("preset")):
             try:
@@ -224,6 +284,18 @@ def load_scenario(path) -> Scenario:
     scenario.name = scenario.name or path.stem
     scenario.validate(source=str(path))
     return scenario
+
+
+def _reject_doubly_given_simulator_keys(data: dict, path: pathlib.Path) -> None:
+    """A legacy `simulation` key and its `simulator_config` spelling may not both be given."""
+    simulation = data.get("simulation")
+    simulator_config = data.get("simulator_config")
+    if not (isinstance(simulation, dict) and isinstance(simulator_config, dict)):
+        return  # nothing doubled; a wrong type is reported by the typed load
+    for legacy, key in LEGACY_SIMULATOR_KEYS.items():
+        if legacy in simulation and key in simulator_config:
+            raise ScenarioError(f"{path}: 'simulation.{legacy}' and 'simulator_config.{key}' "
+                                f"set the same thing; keep 'simulator_config.{key}'")
 
 
 def scenario_for_world(world_path, *, start=None, goal=None) -> Scenario:
