@@ -25,6 +25,7 @@ _EXPORTS = {
     "PointError": "errors",
     "NoPathError": "errors",
     "PlanningError": "errors",
+    "ConditioningError": "errors",
     "EulerSingularityError": "errors",
     "DrakeQuadError": "errors",
     "InputError": "errors",

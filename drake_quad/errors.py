@@ -34,6 +34,12 @@ class NoPathError(PlanningError):
     """The graph search exhausted the free space without reaching the goal."""
 
 
+class ConditioningError(PlanningError):
+    """A linear system of the trajectory optimization is too ill-conditioned to solve (e.g.
+    minimum snap with segment durations spanning more than about five decades). Not bad input:
+    the planner chose those durations."""
+
+
 class FlightError(DrakeQuadError, RuntimeError):
     """The simulated vehicle reached a state its model or controller cannot handle."""
 

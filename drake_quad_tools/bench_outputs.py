@@ -11,7 +11,7 @@ from pydrake.geometry import (
 )
 
 from drake_quad.outputs.plots import write_plots
-from drake_quad.outputs.recording import record_flight, write_html
+from drake_quad.outputs.recording import offline_meshcat, record_flight, write_html
 
 
 def benchmark_plots(*, duration_s: float = 40.0, rate_hz: float = 100.0) -> dict:
@@ -120,7 +120,7 @@ def benchmark_visualize(*, duration_s: float = 40.0, rate_hz: float = 100.0,
     world, planned, log, pulses = synthetic_helix_flight(duration_s=duration_s, rate_hz=rate_hz)
     start = time.perf_counter()
     if meshcat is None:
-        meshcat = Meshcat()
+        meshcat = offline_meshcat()
     meshcat_start_s = time.perf_counter() - start
     with tempfile.TemporaryDirectory() as directory:
         begin = time.perf_counter()

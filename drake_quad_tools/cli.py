@@ -1,58 +1,89 @@
 """drake-quad: plan and fly a quadrotor among box obstacles.
 
+  drake-quad worlds                   list the bundled worlds and scenarios
   drake-quad plan WORLD_OR_SCENARIO   plan a path and a minimum-snap trajectory -> plan.json
   drake-quad fly SCENARIO             plan, then simulate the flight -> report.json, flight.html, plots
   drake-quad bench                    time each stage of the pipeline
 
+A world or scenario is a file, or the name of a bundled one (`drake-quad fly seed_case2` works
+from any folder; `drake-quad worlds` lists them).
+
 Exit codes: 0 success (a collision during a flight is a result, reported in report.json);
-1 planning failed (no path, or no collision-free trajectory); 2 bad input.
+1 planning failed (no path, or no collision-free trajectory); 2 bad input (a file, a key or a
+flag value; the message names it); 130 interrupted. Anything else is a bug and shows its
+traceback.
 """
 
 import argparse
+import math
 import pathlib
 import sys
 
-from drake_quad.errors import NoPathError, PlanningError, PointError, ScenarioError, WorldError
+from drake_quad.errors import InputError, PlanningError, PointError, ScenarioError
+from drake_quad.resources import bundled_catalog, input_kind, resolve_input
 
-BAD_INPUT = (WorldError, ScenarioError, PointError, ValueError, FileNotFoundError)
+# Exit codes (see the module docstring).
+EXIT_PLANNING_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
-def _point(values):
-    return [float(v) for v in values]
-
-
-def _is_scenario_file(path: pathlib.Path) -> bool:
-    """A .yaml scenario names a `world`; a .yaml world has `bounds` instead."""
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        return False
-    import yaml
+def _finite(text: str) -> float:
+    """argparse type: a finite number (argparse names the flag in its error)."""
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError):
-        return False  # Let the world loader report the problem with its line.
-    return isinstance(data, dict) and "world" in data
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
-def load_input(path, *, start=None, goal=None):
-    """A Scenario from a scenario file, or from a bare world file with the study's defaults."""
+def _positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = _finite(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def load_input(name_or_path, *, start=None, goal=None):
+    """A Scenario from a scenario file, or from a bare world file with the study's defaults.
+
+    Args:
+      name_or_path: a file, or the name of a bundled world or scenario.
+      start, goal: positions (m, world frame) that replace the file's.
+    Raises:
+      InputError: no such file or bundled name; ScenarioError/WorldError from the loaders.
+    """
     from drake_quad.simulation.scenario import load_scenario, scenario_for_world
-    path = pathlib.Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file")
-    if _is_scenario_file(path):
+    path = resolve_input(name_or_path)
+    if not path.is_file():
+        raise InputError(f"{name_or_path}: no such file, and no bundled world or scenario of "
+                         "that name (`drake-quad worlds` lists them)")
+    if input_kind(path) == "scenario":
         scenario = load_scenario(path)
         if start is not None:
-            scenario.start = _point(start)
+            scenario.start = list(start)
         if goal is not None:
-            scenario.goal = _point(goal)
+            scenario.goal = list(goal)
         return scenario
     return scenario_for_world(path, start=start, goal=goal)
 
 
+def _blame_point_flags(error: PointError, args) -> PointError:
+    """The error with the flag named when the offending start or goal came from --start/--goal."""
+    for which in ("start", "goal"):
+        if str(error).startswith(which) and getattr(args, which) is not None:
+            values = " ".join(f"{v:g}" for v in getattr(args, which))
+            return PointError(f"--{which} {values}: {error}")
+    return PointError(f"{args.input}: {error}")
+
+
 def _add_common(parser):
-    parser.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"),
+    parser.add_argument("--start", nargs=3, type=_finite, metavar=("X", "Y", "Z"),
                         help="start position (m); default: the world's or scenario's")
-    parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"),
+    parser.add_argument("--goal", nargs=3, type=_finite, metavar=("X", "Y", "Z"),
                         help="goal position (m); default: the world's or scenario's")
     parser.add_argument("--out", default="out", help="output folder (default: out/)")
     parser.add_argument("--vehicle", metavar="NAME_OR_FILE",
@@ -78,10 +109,12 @@ def cmd_plan(args):
         config.planner = args.planner
     if args.resolution:
         config.resolution = args.resolution
-    config.validate()
     world = load_world(scenario.world)
-    result = plan(world, start=scenario.start, goal=scenario.goal, config=config,
-                  vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
+    try:
+        result = plan(world, start=scenario.start, goal=scenario.goal, config=config,
+                      vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
+    except PointError as error:
+        raise _blame_point_flags(error, args) from None
     path = write_json_atomic(pathlib.Path(args.out) / "plan.json", plan_to_dict(result))
     t = result.timings_s
     print(f"{world.name}: {config.planner} expanded {result.search.nodes_expanded} nodes, "
@@ -105,13 +138,20 @@ def cmd_fly(args):
         scenario.controller = args.controller
     if args.estimate_forces:
         scenario.estimate_forces = True
+    if scenario.estimate_forces and scenario.controller != "se3":
+        flag = "--estimate-forces" if args.estimate_forces else f"{args.input}: 'estimate_forces'"
+        raise ScenarioError(
+            f"{flag}: the force estimate feeds only the se3 controller, and the controller is "
+            f"{scenario.controller!r}" + (" (--controller)" if args.controller else ""))
     if args.forces == "none":
         scenario.forces = []
     elif args.forces == "seed":
         scenario.forces = [dataclasses.replace(p) for p in SEED_FORCE_PULSES]
-    scenario.validate(source=args.input)
     out = pathlib.Path(args.out)
-    result = fly(scenario, duration_s=args.duration, progress=sys.stderr.isatty())
+    try:
+        result = fly(scenario, duration_s=args.duration, progress=sys.stderr.isatty())
+    except PointError as error:
+        raise _blame_point_flags(error, args) from None
     report = report_dict(result)
     artifacts = {}
     meshcat = None
@@ -177,6 +217,15 @@ def _flight_summary(scenario, result):
     return "\n".join(lines)
 
 
+def cmd_worlds(args):
+    catalog = bundled_catalog()
+    width = max(len(entry.name) for entry in catalog)
+    print(f"{'name':{width}}  {'kind':8}  description")
+    for entry in catalog:
+        print(f"{entry.name:{width}}  {entry.kind:8}  {entry.description}")
+    return 0
+
+
 def cmd_bench(args):
     from drake_quad_tools.bench import run_bench
     return run_bench(quick=args.quick)
@@ -185,20 +234,31 @@ def cmd_bench(args):
 def make_parser():
     parser = argparse.ArgumentParser(prog="drake-quad", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    from drake_quad.control.registry import CONTROLLERS
+
     sub = parser.add_subparsers(dest="command", required=True)
 
+    w = sub.add_parser("worlds", help="list the bundled worlds and scenarios")
+    w.set_defaults(func=cmd_worlds)
+
     p = sub.add_parser("plan", help="plan a trajectory through a world")
-    p.add_argument("input", metavar="WORLD_OR_SCENARIO")
+    p.add_argument("input", metavar="WORLD_OR_SCENARIO",
+                   help="a world or scenario file, or a bundled name (see `drake-quad worlds`)")
     _add_common(p)
-    p.add_argument("--planner", choices=("astar", "dijkstra"))
-    p.add_argument("--resolution", type=float, help="grid cell size (m)")
+    # drake_quad.planning.search.PLANNERS, spelled out: importing search (numba) costs 0.2 s
+    # that `drake-quad worlds` and --help need not pay.
+    p.add_argument("--planner", choices=("astar", "dijkstra"),
+                   help="graph search (default: the scenario's)")
+    p.add_argument("--resolution", type=_positive, help="grid cell size (m)")
     p.set_defaults(func=cmd_plan)
 
     f = sub.add_parser("fly", help="plan and fly a scenario")
-    f.add_argument("input", metavar="SCENARIO", help="a scenario file, or a bare world file")
+    f.add_argument("input", metavar="SCENARIO",
+                   help="a scenario file, a bare world file, or a bundled name")
     _add_common(f)
-    f.add_argument("--duration", type=float, help="simulated time (s)")
-    f.add_argument("--controller", help="override the scenario's controller")
+    f.add_argument("--duration", type=_positive, help="simulated time (s)")
+    f.add_argument("--controller", choices=tuple(CONTROLLERS),
+                   help="override the scenario's controller")
     f.add_argument("--forces", choices=("none", "seed"),
                    help="no external forces, or the study's three pulses")
     f.add_argument("--estimate-forces", action="store_true",
@@ -220,7 +280,7 @@ def fly_scenario_script(scenario_path, argv, *, description):
     parser = argparse.ArgumentParser(description=description,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="out", help="output folder (default: out/)")
-    parser.add_argument("--duration", type=float, help="simulated time (s)")
+    parser.add_argument("--duration", type=_positive, help="simulated time (s)")
     parser.add_argument("--no-html", action="store_true", help="do not write flight.html")
     parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
     args = parser.parse_args(argv)
@@ -235,15 +295,15 @@ def main(argv=None):
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except BAD_INPUT as e:
+    except InputError as e:
         print(f"drake-quad: error: {e}", file=sys.stderr)
-        return 2
-    except (NoPathError, PlanningError) as e:
+        return EXIT_BAD_INPUT
+    except PlanningError as e:
         print(f"drake-quad: planning failed: {e}", file=sys.stderr)
-        return 1
+        return EXIT_PLANNING_FAILED
     except KeyboardInterrupt:
         print("drake-quad: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

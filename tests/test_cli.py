@@ -7,7 +7,9 @@ import sys
 
 import pytest
 
-from drake_quad_tools.cli import main
+import yaml
+
+from drake_quad_tools.cli import main, make_parser
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 
@@ -51,16 +53,123 @@ def test_plan_writes_plan_json(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, code, message", [
-    (["plan", "no/such/world.yaml"], 2, "no such file"),
-    (["plan", str(WORLDS / "seed_scene.yaml"), "--start", "5", "6.5", "3"], 2, "zigzag_1"),
-    (["plan", str(WORLDS / "seed_scene.yaml"), "--goal", "50", "0", "1"], 2, "outside"),
-    (["fly", str(WORLDS / "seed_case1.yaml"), "--start", "5", "2.2", "1"], 2, "start"),
+    (["plan", "no/such/world.yaml"], 2, "no/such/world.yaml: no such file"),
+    (["plan", "no_such_bundled_world"], 2, "no bundled world or scenario of that name"),
+    (["plan", str(WORLDS / "seed_scene.yaml"), "--start", "5", "6.5", "3"], 2,
+     "--start 5 6.5 3: start (5, 6.5, 3) lies in occupied cell"),
+    (["plan", str(WORLDS / "seed_scene.yaml"), "--goal", "50", "0", "1"], 2,
+     "--goal 50 0 1: goal (50, 0, 1) is outside"),
+    (["fly", str(WORLDS / "seed_case1.yaml"), "--start", "5", "2.2", "1"], 2, "--start 5 2.2 1:"),
+    (["fly", "seed_case1", "--controller", "backstepping", "--estimate-forces"], 2,
+     "--estimate-forces: the force estimate feeds only the se3 controller"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, code, message):
     assert main(args + ["--out", str(tmp_path)]) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err
     assert not (tmp_path / "plan.json").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["fly", "seed_case1", "--controller", "pid"],
+     "argument --controller: invalid choice: 'pid' (choose from se3, feedback_linearization, "
+     "backstepping)"),
+    (["fly", "seed_case1", "--duration", "0"], "argument --duration: must be > 0, got '0'"),
+    (["plan", "seed_scene", "--resolution", "-0.1"], "argument --resolution: must be > 0"),
+    (["plan", "seed_scene", "--start", "1", "nan", "2"],
+     "argument --start: expected a finite number, got 'nan'"),
+])
+def test_bad_flag_value_names_the_flag(capsys, args, message):
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    assert exit_info.value.code == 2
+    # argparse quotes choices with or without quotes depending on the Python version.
+    assert message.replace("'", "") in capsys.readouterr().err.replace("'", "")
+
+
+def test_controller_and_planner_choices_are_the_registries(capsys):
+    from drake_quad.control.registry import CONTROLLERS
+    from drake_quad.planning.search import PLANNERS
+    for name in CONTROLLERS:
+        assert make_parser().parse_args(["fly", "s", "--controller", name]).controller == name
+    for name in PLANNERS:
+        assert make_parser().parse_args(["plan", "w", "--planner", name]).planner == name
+    with pytest.raises(SystemExit):
+        make_parser().parse_args(["fly", "--help"])
+    help_text = capsys.readouterr().out.replace("\n", " ")
+    assert "{" + ",".join(CONTROLLERS) + "}" in help_text.replace(" ", "")
+
+
+def test_no_path_exits_1(tmp_path, capsys):
+    # A wall across the whole world between start and goal.
+    world = tmp_path / "walled.txt"
+    world.write_text("boundary 0 0 0 4 4 2\nblock 0 1.8 0 4 2.2 2 200 0 0\n"
+                     "start 1 1 1\ngoal 1 3 1\n")
+    assert main(["plan", str(world), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("drake-quad: planning failed:") and len(err.splitlines()) == 1
+
+
+def test_a_bug_raises_and_an_interrupt_exits_130(tmp_path, monkeypatch, capsys):
+    import drake_quad.planning.planner as planner_module
+
+    def broken(*args, **kwargs):
+        raise ValueError("a bug, not bad input")
+    monkeypatch.setattr(planner_module, "plan", broken)
+    with pytest.raises(ValueError, match="a bug"):
+        main(["plan", "seed_scene", "--out", str(tmp_path)])
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(planner_module, "plan", interrupted)
+    assert main(["plan", "seed_scene", "--out", str(tmp_path)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+def test_bundled_names_work_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["plan", "seed_scene", "--start", "5", "-1", "3.5", "--goal", "5", "4", "3",
+                 "--resolution", "0.25"]) == 0
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert plan["start"] == [5.0, -1.0, 3.5] and plan["goal"] == [5.0, 4.0, 3.0]
+    assert plan["grid"]["resolution"] == [0.25] * 3
+    # A folder of that name (say, an earlier output folder) does not hide the bundled file.
+    (tmp_path / "seed_case2").mkdir()
+    assert main(["fly", "seed_case2", "--duration", "0.5", "--no-html", "--no-plots",
+                 "--out", "flown"]) == 0
+    report = json.loads((tmp_path / "flown" / "report.json").read_text())
+    assert report["scenario"] == "seed_case2"
+    assert report["flight"]["sim_duration_s"] == pytest.approx(0.5)
+
+
+def test_worlds_lists_every_bundled_file_with_its_kind_and_first_comment(capsys):
+    assert main(["worlds"]) == 0
+    rows = capsys.readouterr().out.splitlines()
+    assert rows[0].split() == ["name", "kind", "description"]
+    listed = {row.split()[0]: row for row in rows[1:]}
+    assert len(listed) == len(list(WORLDS.glob("*.yaml")) + list(WORLDS.glob("*.txt"))
+                              + list(WORLDS.glob("*.json")))
+    # Scenarios name a world; worlds have bounds (read here with plain yaml).
+    for path in WORLDS.glob("*.yaml"):
+        kind = "scenario" if "world" in yaml.safe_load(path.read_text()) else "world"
+        assert listed[path.stem].split()[1] == kind, path.name
+    # The description is the file's first comment line when that is one short sentence.
+    first_line = (WORLDS / "seed_case1.yaml").read_text().splitlines()[0].lstrip("# ")
+    assert listed["seed_case1"].endswith(first_line)
+    # seed_scene means the YAML file; the text file is listed by its file name.
+    assert "seed_scene.txt" in listed and listed["seed_scene.txt"].split()[1] == "world"
+    # A JSON world has no comment: its size and box count instead.
+    assert listed["rotorpy_window"].endswith("6 x 8 x 4 m, 5 boxes (json world file)")
+
+
+def test_fly_with_html_says_nothing_about_meshcat(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "drake_quad_tools.cli", "fly", "seed_case1",
+                          "--duration", "0.2", "--no-plots", "--out", str(tmp_path)],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "flight.html").stat().st_size > 0
+    output = run.stdout + run.stderr
+    assert "Meshcat" not in output and "listening" not in output and "localhost" not in output
 
 
 def test_bad_world_file_exits_2_without_traceback(tmp_path):

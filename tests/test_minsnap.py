@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from drake_quad.errors import ConditioningError
 from drake_quad.planning.minsnap import min_snap, snap_cost_and_gradient, solve_min_snap
 from drake_quad_tools.reference import min_snap_dense_inverse, min_snap_kkt_reference, random_problem
 
@@ -316,10 +317,11 @@ def test_bad_input_raises_value_error_naming_the_index(waypoints, durations, kwa
         min_snap(waypoints, durations, **kwargs)
 
 
-def test_durations_beyond_the_conditioning_range_raise_value_error():
+def test_durations_beyond_the_conditioning_range_raise_a_planning_error():
     waypoints, _ = random_problem(30, seed=26)
     durations = np.where(np.arange(30) % 2 == 0, 0.05, 1e5)  # ratio 2e6
-    with pytest.raises(ValueError, match=r"durations span 0.05-1e\+05 s \(ratio 2e\+06\)"):
+    # A planning failure (CLI exit 1), not bad input (exit 2): the planner chose the durations.
+    with pytest.raises(ConditioningError, match=r"durations span 0.05-1e\+05 s \(ratio 2e\+06\)"):
         min_snap(waypoints, durations)
 
 

@@ -8,7 +8,7 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 import drake_quad.planning.planner as planner_module
-from drake_quad.errors import PlanningError
+from drake_quad.errors import PlanningError, PointError
 from drake_quad.planning.planner import PlanConfig, plan, plan_to_dict
 from drake_quad.planning.trajectory_collision import Collision
 from drake_quad.planning.world import Box, World, load_world
@@ -205,12 +205,12 @@ def test_persistent_collision_raises_planning_error_naming_segment_and_obstacle(
                                         max_time_allocation_iterations=FALLBACK_ALLOCATION_ITERATIONS))
 
 
-def test_missing_start_or_goal_is_a_value_error(l_world):
+def test_missing_start_or_goal_is_a_point_error(l_world):
     no_points = l_corridor_world()
     no_points.start = None
-    with pytest.raises(ValueError, match="no start"):
+    with pytest.raises(PointError, match="start: none given"):
         plan(no_points)
-    with pytest.raises(ValueError, match="goal must be three finite"):
+    with pytest.raises(PointError, match="goal must be three finite"):
         plan(l_world, goal=[1.0, np.nan, 0.5])
 
 

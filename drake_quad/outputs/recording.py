@@ -15,6 +15,8 @@ real time with Meshcat's animation controls and needs no server or network (Mesh
 StaticHtml inlines its JavaScript).
 """
 
+import contextlib
+import logging
 import math
 import pathlib
 import time
@@ -303,6 +305,26 @@ def write_html(meshcat: Meshcat, path) -> pathlib.Path:
     return write_text_atomic(path, meshcat.StaticHtml())
 
 
+@contextlib.contextmanager
+def _drake_log_quiet():
+    """Raises the `drake` logger to WARNING for the block (pydrake forwards the level to
+    Drake's C++ log), so that a Meshcat made only for StaticHtml does not announce its port."""
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def offline_meshcat() -> Meshcat:
+    """A Meshcat for writing StaticHtml only: Drake starts its server on a free local port,
+    but nothing says so (no `Meshcat listening` log line); nobody is told to connect."""
+    with _drake_log_quiet():
+        return Meshcat()
+
+
 def record_flight_html(*, world, vehicle, planned_trajectory, log, pulses, path, meshcat=None,
                        frames_per_second: float = DEFAULT_FRAMES_PER_SECOND,
                        trail_chunk_s: float = DEFAULT_TRAIL_CHUNK_S,
@@ -311,14 +333,15 @@ def record_flight_html(*, world, vehicle, planned_trajectory, log, pulses, path,
 
     Args:
       path: output file, e.g. DIR/flight.html; written atomically.
-      meshcat: a Meshcat instance to reuse (e.g. for live serving); a new one when None.
+      meshcat: a Meshcat instance to reuse (e.g. for live serving); a new, silent one
+        (offline_meshcat) when None.
       Other arguments as record_flight.
 
     Returns:
       the path written.
     """
     if meshcat is None:
-        meshcat = Meshcat()
+        meshcat = offline_meshcat()
     record_flight(meshcat=meshcat, world=world, vehicle=vehicle,
                   planned_trajectory=planned_trajectory, log=log, pulses=pulses,
                   frames_per_second=frames_per_second, trail_chunk_s=trail_chunk_s,

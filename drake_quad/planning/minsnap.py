@@ -37,6 +37,8 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from drake_quad.errors import ConditioningError
+
 POLYNOMIAL_DEGREE = 9
 NUM_COEFFICIENTS = POLYNOMIAL_DEGREE + 1
 # Derivatives 0..4 are boundary variables at each end of a segment (position to snap).
@@ -284,7 +286,7 @@ def solve_min_snap(waypoints, durations, start=None, end=None, *, with_gradient=
         try:
             factor = scipy.linalg.cholesky_banded(ab, lower=True, check_finite=False)
         except np.linalg.LinAlgError:
-            raise ValueError(
+            raise ConditioningError(
                 f"min_snap: durations span {T.min():.3g}-{T.max():.3g} s (ratio {T.max() / T.min():.3g}); "
                 f"R22 is not numerically positive definite beyond a ratio of about {MAX_DURATION_RATIO:.0e}"
             ) from None

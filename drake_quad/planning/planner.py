@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_quad.errors import PlanningError
+from drake_quad.errors import PlanningError, PointError
 from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SAMPLE_PERIOD_S,
                                              feasibility_of_coefficients, time_scale_for_feasibility,
                                              time_scaled_coefficients)
@@ -188,11 +188,11 @@ def _point(value, which: str, world) -> np.ndarray:
     if value is None:
         value = getattr(world, which)
     if value is None:
-        raise ValueError(f"no {which} given and the world {getattr(world, 'source', '') or world.name!r} "
-                         f"defines none")
+        raise PointError(f"{which}: none given and the world "
+                         f"{getattr(world, 'source', '') or world.name!r} defines none")
     point = np.asarray(value, dtype=float)
     if point.shape != (3,) or not np.all(np.isfinite(point)):
-        raise ValueError(f"{which} must be three finite coordinates (m), got {value!r}")
+        raise PointError(f"{which} must be three finite coordinates (m), got {value!r}")
     return point
 
 
