@@ -230,10 +230,10 @@ def test_bad_estimator_scenarios_name_the_key(tmp_path, text, expected):
     assert str(path) in str(info.value) and expected in str(info.value)
 
 
-def test_estimate_forces_with_another_controller_exits_2_naming_the_key(tmp_path, capsys):
+def test_estimate_forces_with_another_controller_exits_2_naming_the_flag(tmp_path, capsys):
     assert main(["fly", str(WORLDS / "seed_case1.yaml"), "--controller", "backstepping",
                  "--estimate-forces", "--out", str(tmp_path)]) == 2
-    assert "'estimate_forces'" in capsys.readouterr().err
+    assert "--estimate-forces:" in capsys.readouterr().err
     assert not (tmp_path / "report.json").exists()
 
 
