@@ -59,3 +59,24 @@ def test_clearance_is_the_distance_to_the_nearest_surface():
               [5.0, 5.0, 5.5],    # inside: 0.5 m deep
               [0.25, 5.0, 5.0]]   # 0.25 m from the x = 0 wall
     np.testing.assert_allclose(clearance_m(points, world), [1.5, np.sqrt(2.0), -0.5, 0.25])
+
+
+def test_results_are_typed_field_by_field():
+    import dataclasses
+    import typing
+
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_quad.planning.planner import Plan
+    from drake_quad.simulation.flight import FlightDiagram, FlightResult
+    from drake_quad.simulation.metrics import (Collision, FlightMetrics, IntegratorStats,
+                                               PulseMetrics, SimulationStats)
+
+    # Plan names PiecewisePolynomial as a string so that planning imports no pydrake.
+    hints_of = {cls: typing.get_type_hints(cls, localns={"PiecewisePolynomial": PiecewisePolynomial})
+                for cls in (Plan, FlightResult, FlightDiagram, FlightMetrics, PulseMetrics,
+                            SimulationStats, IntegratorStats, Collision)}
+    assert hints_of[Plan]["trajectory"] is PiecewisePolynomial
+    for cls, hints in hints_of.items():
+        for field in dataclasses.fields(cls):
+            assert hints[field.name] not in (object, typing.Any), (cls.__name__, field.name)

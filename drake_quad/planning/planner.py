@@ -25,20 +25,25 @@ fastest uniformly slowed version of the c_tau optimum that the vehicle can fly.
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drake_quad.errors import PlanningError, PointError
 from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SAMPLE_PERIOD_S,
-                                             feasibility_of_coefficients, time_scale_for_feasibility,
-                                             time_scaled_coefficients)
+                                             Feasibility, feasibility_of_coefficients,
+                                             time_scale_for_feasibility, time_scaled_coefficients)
 from drake_quad.planning.grid import OccupancyGrid
 from drake_quad.planning.minsnap import min_snap, piecewise_polynomial_from_coefficients
 from drake_quad.planning.prune import prune_path
-from drake_quad.planning.search import PLANNERS, find_path
-from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, allocate_times
-from drake_quad.vehicle import vehicle_to_dict
+from drake_quad.planning.search import PLANNERS, SearchResult, find_path
+from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, TimeAllocationResult, allocate_times
 from drake_quad.planning.trajectory_collision import Collision, find_collisions, first_collision_per_segment
+from drake_quad.planning.world import World
+from drake_quad.vehicle import VehicleParams, vehicle_to_dict
+
+if TYPE_CHECKING:  # pydrake is imported where the trajectory is built (minsnap), not here.
+    from pydrake.trajectories import PiecewisePolynomial
 
 POLYNOMIAL_ORDER = 9
 TIME_ALLOCATION_METHODS = ("fast", "seed")
@@ -140,21 +145,21 @@ class CollisionIteration:
 class Plan:
     """Everything plan() computed, from the grid to the final trajectory."""
 
-    world: object
+    world: World
     # Start and goal positions, world frame (m).
     start: np.ndarray
     goal: np.ndarray
     config: PlanConfig
     grid: OccupancyGrid
     # The grid search (its path: exact start, cell centres, exact goal; m).
-    search: object
+    search: SearchResult
     # Pruned grid path (M, 3) m, and the index of each of its points in search.path.
     pruned_path: np.ndarray
     pruned_indices: np.ndarray
     # Final waypoints (K+1, 3) m: the pruned path plus inserted points.
     waypoints: np.ndarray
     # pydrake PiecewisePolynomial (3x1), breaks at cumulative times from 0 (s).
-    trajectory: object
+    trajectory: "PiecewisePolynomial"
     # (K,) s.
     segment_durations: np.ndarray
     # Integral of the squared snap summed over x, y, z (m^2 s^-7).
@@ -168,20 +173,19 @@ class Plan:
     collision_free: bool
     # (K, 3, 10) ascending powers of local time tau in [0, T_i] (s).
     coefficients: np.ndarray
-    # The final time allocation (TimeAllocationResult).
-    time_allocation: object
+    # The final time allocation.
+    time_allocation: TimeAllocationResult
     # Wall-clock seconds per stage (perf_counter): grid, search, prune, min_snap, time_allocation,
     # collision, total.
     timings_s: dict
     # Every trajectory the collision loop checked, first to last.
     collision_history: list[CollisionIteration] = field(default_factory=list)
-    # The vehicle the plan was checked against (VehicleParams; None: not checked).
-    vehicle: object = None
+    # The vehicle the plan was checked against (None: not checked).
+    vehicle: VehicleParams | None = None
     # Yaw psi held along the trajectory in the feasibility check (rad).
     yaw_rad: float = 0.0
-    # What the vehicle must do along the final trajectory (feasibility.Feasibility; None without
-    # a vehicle).
-    feasibility: object = None
+    # What the vehicle must do along the final trajectory (None without a vehicle).
+    feasibility: Feasibility | None = None
 
 
 def _point(value, which: str, world) -> np.ndarray:

@@ -29,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
+from drake_quad.control.base import Controller
 from drake_quad.control.force_estimator import ForceEstimator
 from drake_quad.control.registry import make_controller
 from drake_quad.errors import ScenarioError
@@ -50,9 +51,9 @@ from drake_quad.simulation.scenario import LEGACY_SIMULATOR_KEYS, Scenario
 class FlightDiagram:
     """The built Diagram and handles to its parts."""
 
-    diagram: object
+    diagram: Diagram
     plant: QuadrotorPlant
-    controller: object
+    controller: Controller
     force_injector: ExternalForceInjector
     loggers: dict  # signal name -> VectorLogSink
     force_estimator: ForceEstimator | None = None
