@@ -22,6 +22,11 @@ class ScenarioError(InputError):
     """A scenario file is unreadable or malformed; the message names the file and key."""
 
 
+class ResourceLimitError(InputError):
+    """The work asked for (a grid, a search) would exceed a memory or size limit; the message
+    names the setting that caused it, the estimate and the limit."""
+
+
 class PointError(InputError):
     """A start or goal lies outside the bounds or inside an inflated obstacle."""
 

@@ -157,6 +157,16 @@ def _rows(quick):
            f"{whole['segments']} segments, {whole['duration_s']:.2f} s trajectory, snap cost "
            f"{whole['snap_cost']:.2f}, {whole['inserted_waypoints']} waypoints inserted")
 
+    from drake_quad_tools.bench_scaling import benchmark_box_field
+    field = benchmark_box_field()
+    planned = field["plan"]
+    yield (f"{field['count']:,} boxes: load .yaml", f"{field['yaml']['load_s']:.2f} s", "<= 10 s",
+           f".txt {field['txt']['load_s']:.2f} s; peak {field['yaml']['peak_rss_mb']:.0f} MB")
+    yield (f"{field['count']:,} boxes: plan at {field['resolution_m']} m",
+           f"{planned['plan_s']:.2f} s, {planned['peak_rss_mb']:.0f} MB", "<= 5 s, 1 GB",
+           f"grid {planned['timings_s']['grid']:.2f} s, search {planned['timings_s']['search']:.2f} s, "
+           f"prune {planned['timings_s']['prune']:.2f} s, collision {planned['timings_s']['collision']:.2f} s")
+
     flight = benchmark_flight(bundled_path("seed_case2.yaml"), repeats=1 if quick else 3)
     yield ("seed case 2 flight (SE(3), RK3)", f"{flight['realtime_factor']:.0f}x real time",
            ">= 100x",

@@ -195,7 +195,7 @@ def test_plan_to_dict_is_json_with_every_key(seed_plan):
 
 
 def test_persistent_collision_raises_planning_error_naming_segment_and_obstacle(l_world, monkeypatch):
-    def always_colliding(coefficients, durations, lo, hi, bounds_min, bounds_max, names):
+    def always_colliding(coefficients, durations, lo, hi, bounds_min, bounds_max, names, *, index=None):
         return [Collision(segment=0, obstacle="phantom_wall", t_local_s=0.1, t_global_s=0.1,
                           point_W=np.zeros(3))]
 

@@ -101,3 +101,49 @@ def boxes_containing(point, lo, hi) -> np.ndarray:
     hi = np.asarray(hi, dtype=float).reshape(-1, 3)
     inside = np.all((lo < point) & (point < hi), axis=1)
     return np.flatnonzero(inside)
+
+
+def check_point_clear_of_bounds(point, which: str, bounds_min, bounds_max, margin_xy: float,
+                                margin_z: float, *, takeoff_allowed: bool = False) -> bool:
+    """Refuses a start or goal closer to a wall of the bounds than the inflation margins.
+
+    The margins stand for the vehicle's size (they inflate the obstacles), so a point closer to a
+    wall puts the vehicle into it. A start exactly on the floor (z == bounds_min z) is a take-off,
+    allowed when `takeoff_allowed`.
+
+    Args:
+        point: (3,) position, m, world frame W.
+        which: "start" or "goal", for the message.
+        bounds_min, bounds_max: (3,) corners of the flight volume, m.
+        margin_xy, margin_z: the inflation margins, m.
+
+    Returns:
+        True iff the point is a take-off from the floor.
+
+    Raises:
+        PointError: naming the point, the wall, its distance and the margin.
+    """
+    from drake_quad.errors import PointError
+
+    p = np.asarray(point, dtype=float).reshape(3)
+    lo = np.asarray(bounds_min, dtype=float).reshape(3)
+    hi = np.asarray(bounds_max, dtype=float).reshape(3)
+    margin = np.array([margin_xy, margin_xy, margin_z], dtype=float)
+    takeoff = bool(takeoff_allowed and p[2] == lo[2])
+    text = ", ".join(f"{v:g}" for v in p)
+    bounds_text = f"[{', '.join(f'{v:g}' for v in lo)}] -> [{', '.join(f'{v:g}' for v in hi)}]"
+    for axis, name in enumerate("xyz"):
+        for side, distance, wall in (("min", p[axis] - lo[axis], lo[axis]), ("max", hi[axis] - p[axis], hi[axis])):
+            if takeoff and axis == 2 and side == "min":
+                continue
+            if distance < margin[axis]:
+                face = "floor" if (axis, side) == (2, "min") else f"{name} {side} wall"
+                place = ("outside the bounds, " if distance < 0 else "") + \
+                    f"{abs(distance):g} m {'beyond' if distance < 0 else 'from'} the {face} ({name} = {wall:g})"
+                hint = (f"; a start exactly on the floor (z = {lo[2]:g}) is a take-off and allowed"
+                        if (axis, side) == (2, "min") and which == "start" else "")
+                raise PointError(
+                    f"{which} ({text}) lies {place}, closer than the inflation margin "
+                    f"{margin[axis]:g} m: keep it at least {margin_xy:g} m (x, y) and {margin_z:g} m (z) "
+                    f"inside the bounds {bounds_text}{hint}")
+    return takeoff

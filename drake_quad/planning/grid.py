@@ -13,11 +13,74 @@ single slice assignment.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from drake_quad.errors import ResourceLimitError
+from drake_quad.planning.box_index import BoxIndex
 from drake_quad.planning.geometry import inflate_boxes
+
+# Memory the grid and the search take per cell (bytes): the occupancy array (bool, 1 B), and in
+# drake_quad.planning.search the padded free mask (uint8, 1 B), g (float64, 8 B) and parent
+# (int32, 4 B), plus 2 B for the search's heap, whose peak held at most 3.5% of the cells on
+# every bundled world (16 B an entry, capacity doubled as it grows).
+GRID_BYTES_PER_CELL = 1
+SEARCH_BYTES_PER_CELL = 15
+# Default memory limit of the grid and the search (bytes): fits a laptop.
+DEFAULT_MAX_MEMORY_BYTES = 2 * 1024**3
+# The search's int32 parent indices address at most this many (padded) cells.
+MAX_SEARCH_CELLS = np.iinfo(np.int32).max - 1
+
+
+def format_bytes(count: float) -> str:
+    """1536 -> '1.5 KiB'; a human-readable size in powers of 1024."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(count) < 1024 or unit == "PiB":
+            return f"{count:.3g} {unit}" if unit != "B" else f"{count:.0f} B"
+        count /= 1024
+    return f"{count:.3g} PiB"
+
+
+def grid_shape_and_memory(bounds_min, bounds_max, resolution) -> tuple[tuple, float, float]:
+    """The grid's shape, its cell count (float: inf when it overflows) and the bytes the grid
+    and a search over it need, computed in floating point before anything is allocated."""
+    resolution = _resolution(resolution)
+    with np.errstate(over="ignore", invalid="ignore"):
+        extent_cells = _snap((np.asarray(bounds_max, dtype=float) - np.asarray(bounds_min, dtype=float))
+                             / resolution)
+        shape = np.maximum(np.ceil(extent_cells), 1.0)
+    cells = math.prod(float(n) for n in shape)
+    padded = math.prod(float(n) + 2.0 for n in shape)
+    return tuple(shape.tolist()), cells, padded * (GRID_BYTES_PER_CELL + SEARCH_BYTES_PER_CELL)
+
+
+def check_grid_size(bounds_min, bounds_max, resolution, max_memory_bytes=DEFAULT_MAX_MEMORY_BYTES) -> tuple:
+    """Refuses a grid that the memory limit or the search's int32 indices cannot hold.
+
+    Returns:
+        The shape (nx, ny, nz) as ints.
+
+    Raises:
+        ResourceLimitError: naming the resolution, the cells, the bytes and the limit.
+    """
+    shape, cells, memory = grid_shape_and_memory(bounds_min, bounds_max, resolution)
+    resolution_text = ", ".join(f"{r:g}" for r in np.unique(_resolution(resolution)))
+    dims = " x ".join(f"{n:.0f}" if math.isfinite(n) else "inf" for n in shape)
+    head = f"resolution {resolution_text} m gives a grid of {dims} = {cells:.3g} cells"
+    if not math.isfinite(cells) or memory > max_memory_bytes:
+        need = format_bytes(memory) if math.isfinite(memory) else "more memory than exists"
+        raise ResourceLimitError(
+            f"{head}; the grid and the search would need {need}, over the "
+            f"{format_bytes(max_memory_bytes)} limit (raise it with --max-memory or "
+            f"planner.max_memory_mb, or choose a coarser resolution)")
+    if math.prod(n + 2.0 for n in shape) > MAX_SEARCH_CELLS:
+        raise ResourceLimitError(
+            f"{head}; the search addresses at most {MAX_SEARCH_CELLS:,} cells (int32 indices): "
+            f"choose a coarser resolution")
+    return tuple(int(n) for n in shape)
 
 # Cell-coordinate values within this many cells of a whole number are treated as that whole
 # number, so that a face lying on a cell boundary (up to floating-point rounding, e.g.
@@ -51,27 +114,37 @@ class OccupancyGrid:
     margin_xy: float
     margin_z: float
 
+    @functools.cached_property
+    def box_index(self) -> BoxIndex:
+        """A BoxIndex of the inflated obstacles, built on first use (pruning, collision checks)."""
+        return BoxIndex(self.inflated_min, self.inflated_max)
+
     @property
     def shape(self) -> tuple[int, int, int]:
         return tuple(int(n) for n in self.occupied.shape)
 
     @classmethod
-    def from_world(cls, world, resolution=0.1, margin_xy: float = 0.25, margin_z: float = 0.15) -> "OccupancyGrid":
+    def from_world(cls, world, resolution=0.1, margin_xy: float = 0.25, margin_z: float = 0.15,
+                   max_memory_bytes: float = DEFAULT_MAX_MEMORY_BYTES) -> "OccupancyGrid":
         """Builds the inflated grid of a World.
 
         Args:
             world: a drake_quad.World.
             resolution: cell size in m, one float or (x, y, z).
             margin_xy, margin_z: inflation margins in m.
+            max_memory_bytes: refuse a grid whose grid and search would need more (bytes).
+
+        Raises:
+            ResourceLimitError: the grid is too large (check_grid_size), before any allocation.
         """
         resolution = _resolution(resolution)
         bounds_min = np.asarray(world.bounds_min, dtype=float)
         bounds_max = np.asarray(world.bounds_max, dtype=float)
+        shape = np.array(check_grid_size(bounds_min, bounds_max, resolution, max_memory_bytes))
         lo, hi = world.box_arrays()
         inflated_min, inflated_max = inflate_boxes(lo, hi, margin_xy, margin_z)
 
         extent_cells = _snap((bounds_max - bounds_min) / resolution)
-        shape = np.maximum(np.ceil(extent_cells), 1).astype(int)
         occupied = np.zeros(tuple(shape), dtype=bool)
         # Partial cells past bounds_max lie partly outside the bounds.
         for axis in range(3):

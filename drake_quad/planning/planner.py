@@ -33,7 +33,8 @@ from drake_quad.errors import PlanningError, PointError
 from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SAMPLE_PERIOD_S,
                                              Feasibility, feasibility_of_coefficients,
                                              time_scale_for_feasibility, time_scaled_coefficients)
-from drake_quad.planning.grid import OccupancyGrid
+from drake_quad.planning.geometry import check_point_clear_of_bounds
+from drake_quad.planning.grid import DEFAULT_MAX_MEMORY_BYTES, OccupancyGrid
 from drake_quad.planning.minsnap import min_snap, piecewise_polynomial_from_coefficients
 from drake_quad.planning.prune import prune_path
 from drake_quad.planning.search import PLANNERS, SearchResult, find_path
@@ -75,6 +76,8 @@ class PlanConfig:
     max_collision_iterations: int = 10
     # Iteration cap of one time-allocation run (count, >= 1; L-BFGS-B iterations or descent steps).
     max_time_allocation_iterations: int = DEFAULT_MAX_ITERATIONS
+    # Memory the grid and the search may take (MiB), estimated before allocating; 2 GiB fits a laptop.
+    max_memory_mb: float = DEFAULT_MAX_MEMORY_BYTES / 2**20
     # Control margin kept for the feedback: each rotor's required thrust must stay in
     # [min + margin, max - margin], margin this fraction of the thrust range (in [0, 0.5)).
     feasibility_margin: float = DEFAULT_MARGIN_FRACTION
@@ -115,6 +118,7 @@ class PlanConfig:
         integer("seed", 0)
         integer("max_collision_iterations", 0)
         integer("max_time_allocation_iterations", 1)
+        real("max_memory_mb", positive=True)
         real("feasibility_margin", positive=False)
         if not self.feasibility_margin < 0.5:
             raise ValueError(f"PlanConfig.feasibility_margin must be < 0.5 (a fraction of the thrust "
@@ -186,6 +190,8 @@ class Plan:
     yaw_rad: float = 0.0
     # What the vehicle must do along the final trajectory (None without a vehicle).
     feasibility: Feasibility | None = None
+    # The start lies exactly on the floor (z = bounds min z): the flight begins with a take-off.
+    takeoff_from_floor: bool = False
 
 
 def _point(value, which: str, world) -> np.ndarray:
@@ -242,8 +248,13 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
     timings = dict.fromkeys(TIMING_KEYS, 0.0)
     t_begin = time.perf_counter()
 
+    takeoff = check_point_clear_of_bounds(start, "start", world.bounds_min, world.bounds_max,
+                                          config.margin_xy, config.margin_z, takeoff_allowed=True)
+    check_point_clear_of_bounds(goal, "goal", world.bounds_min, world.bounds_max, config.margin_xy,
+                                config.margin_z)
     grid = OccupancyGrid.from_world(world, resolution=config.resolution, margin_xy=config.margin_xy,
-                                    margin_z=config.margin_z)
+                                    margin_z=config.margin_z,
+                                    max_memory_bytes=config.max_memory_mb * 2**20)
     t_grid = time.perf_counter()
     timings["grid"] = t_grid - t_begin
     search = find_path(grid, start, goal, planner=config.planner)
@@ -252,7 +263,7 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
     lo, hi = grid.inflated_min, grid.inflated_max
     bounds_min, bounds_max = grid.bounds_min, grid.bounds_max
     grid_path = np.asarray(search.path, dtype=float)
-    pruned = prune_path(grid_path, lo, hi, bounds_min, bounds_max)
+    pruned = prune_path(grid_path, lo, hi, bounds_min, bounds_max, index=grid.box_index)
     pruned_indices = _indices_in_path(pruned, grid_path)
     timings["prune"] = time.perf_counter() - t_search
 
@@ -271,7 +282,7 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
         solution = min_snap(np.array(points), allocation.durations)
         t2 = time.perf_counter()
         collisions = find_collisions(solution.coefficients, solution.durations, lo, hi, bounds_min,
-                                     bounds_max, grid.box_names)
+                                     bounds_max, grid.box_names, index=grid.box_index)
         timings["time_allocation"] += t1 - t0
         timings["min_snap"] += t2 - t1
         timings["collision"] += time.perf_counter() - t2
@@ -358,6 +369,7 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
         vehicle=vehicle,
         yaw_rad=float(yaw_rad),
         feasibility=feasible,
+        takeoff_from_floor=takeoff,
     )
 
 
@@ -372,6 +384,7 @@ def plan_to_dict(plan: Plan) -> dict:
     return {
         "world": str(plan.world.source),
         "start": _floats(plan.start),
+        "takeoff_from_floor": bool(plan.takeoff_from_floor),
         "goal": _floats(plan.goal),
         "planner": plan.config.planner,
         "grid": {

@@ -31,6 +31,8 @@ from math import comb
 
 import numpy as np
 
+from drake_quad.planning.box_index import BoxIndex
+
 POLYNOMIAL_ORDER = 9
 NUM_COEFFICIENTS = POLYNOMIAL_ORDER + 1
 # Faces are moved inward (boxes) or outward (bounds) by this much: contact is not a collision (m).
@@ -214,6 +216,8 @@ def find_collisions(
     bounds_min: np.ndarray,
     bounds_max: np.ndarray,
     names: Sequence[str],
+    *,
+    index: BoxIndex | None = None,
 ) -> list[Collision]:
     """Every (segment, box) pair whose segment enters the open box, and every exit from the bounds.
 
@@ -224,6 +228,7 @@ def find_collisions(
         lo, hi: (N, 3) corners of the (already inflated) boxes, world frame (m).
         bounds_min, bounds_max: (3,) corners of the world bounds (m).
         names: N box names, reported in Collision.obstacle.
+        index: a BoxIndex of (lo, hi) (built here when None; the planner passes its grid's).
 
     Returns:
         One Collision per colliding (segment, box) pair and per segment that leaves the bounds
@@ -264,15 +269,20 @@ def find_collisions(
     lo_inner = lo + CONTACT_TOLERANCE_M
     hi_inner = hi - CONTACT_TOLERANCE_M
     if lo.shape[0]:
-        # (K, N): some piece's bounding box overlaps the box on all three axes.
-        overlaps = np.any(
-            np.all(
-                (piece_min[:, None] < hi_inner[None, :, :, None]) & (piece_max[:, None] > lo_inner[None, :, :, None]),
-                axis=2,
-            ),
-            axis=2,
-        ) & np.all(lo_inner < hi_inner, axis=1)[None, :]
-        pair_segments, pair_boxes = np.nonzero(overlaps)
+        # (segment, box) pairs where some piece's bounding box overlaps the box on all three
+        # axes; the BoxIndex proposes the boxes near each piece, so the cost follows the boxes
+        # near the trajectory, not the world's box count.
+        index = index if index is not None else BoxIndex(lo, hi)
+        solid = np.all(lo_inner < hi_inner, axis=1)
+        pieces_lo = piece_min.transpose(0, 2, 1).reshape(-1, 3)  # (K * pieces, 3)
+        pieces_hi = piece_max.transpose(0, 2, 1).reshape(-1, 3)
+        pairs = set()
+        for piece, (a, b) in enumerate(zip(pieces_lo, pieces_hi)):
+            near = index.candidates(a, b)
+            near = near[solid[near] & np.all((a < hi_inner[near]) & (b > lo_inner[near]), axis=1)]
+            pairs.update((piece // HULL_PIECES, int(n)) for n in near)
+        pairs = np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
+        pair_segments, pair_boxes = pairs[:, 0], pairs[:, 1]
         if pair_segments.size:
             num_pairs = pair_segments.size
             # Per pair, axis and face (lo, hi): the polynomial p_j(s) - face. Only faces strictly

@@ -36,6 +36,7 @@ from drake_quad.control.base import Controller
 from drake_quad.control.force_estimator import ForceEstimator
 from drake_quad.control.registry import make_controller
 from drake_quad.errors import ScenarioError
+from drake_quad.planning.box_index import BoxIndex
 from drake_quad.planning.planner import Plan
 from drake_quad.planning.planner import plan as make_plan
 from drake_quad.planning.world import World, load_world
@@ -191,19 +192,26 @@ class ChordChecker:
         lo, hi = world.box_arrays()
         self._boxes = [(tuple(map(float, a)), tuple(map(float, b)), box.name)
                        for a, b, box in zip(lo, hi, world.blocks)]
+        # Only the boxes in the buckets the chord touches are tested (drake_quad.planning.box_index).
+        self._index = BoxIndex(lo, hi)
         self._bounds_min = tuple(map(float, world.bounds_min))
         self._bounds_max = tuple(map(float, world.bounds_max))
 
     def hit(self, p0, p1):
-        """Returns (name, entry point) of what the chord p0 -> p1 hits first, or None."""
+        """Returns (name, entry point) of what the chord p0 -> p1 hits first, or None.
+
+        Resting on the floor (z at the floor and not descending) is a take-off, not a hit.
+        """
         (x0, y0, z0), (x1, y1, z1) = self._bounds_min, self._bounds_max
         x, y, z = p1
-        if z <= z0:
+        if z < z0 or (z == z0 and z < p0[2]):
             return "floor", p1
         if not (x0 <= x <= x1 and y0 <= y <= y1 and z <= z1):
             return "bounds", p1
         first = None
-        for lo, hi, name in self._boxes:
+        boxes = self._boxes
+        for n in self._index.candidates_of_chord(p0, p1):
+            lo, hi, name = boxes[n]
             t = _chord_entry(p0, p1, lo, hi)
             if t is not None and (first is None or t < first[0]):
                 first = (t, name)
