@@ -19,7 +19,7 @@ from drake_quad.planning.minsnap import (
     _validate,
     segment_snap_costs,
 )
-from drake_quad.planning.search import neighbour_offsets
+from drake_quad.planning.search import grid_distance_weights, neighbour_offsets
 
 
 def reference_astar_python(grid, start_idx, goal_idx):
@@ -43,8 +43,12 @@ def reference_astar_python(grid, start_idx, goal_idx):
     start = tuple(int(value) for value in start_idx)
     goal = tuple(int(value) for value in goal_idx)
 
+    weights = grid_distance_weights(resolution).tolist()
+
     def heuristic(cell):
-        return math.sqrt(sum(((a - b) * r) ** 2 for a, b, r in zip(cell, goal, resolution)))
+        # Free-grid 26-connected distance to the goal (see grid_distance_weights).
+        counts = [abs(a - b) for a, b in zip(cell, goal)]
+        return max(sum(w * n for w, n in zip(row, counts)) for row in weights)
 
     g = {start: 0.0}
     parent = {start: None}

@@ -12,8 +12,9 @@ import scipy.sparse.csgraph
 
 from drake_quad.errors import NoPathError, PointError
 from drake_quad.planning.grid import OccupancyGrid
-from drake_quad.planning.search import SearchResult, find_path
+from drake_quad.planning.search import SearchResult, find_path, grid_distance
 from drake_quad.planning.world import Box, World, load_world
+from drake_quad.resources import bundled_path
 from drake_quad_tools.reference import reference_astar_python
 
 # Optimal lengths agree to this (metres); they are sums of the same step costs in another order.
@@ -22,6 +23,11 @@ LENGTH_TOL_M = 1e-9
 EXACT_TOL_M = 1e-12
 
 SEED_SCENE = Path(__file__).resolve().parent.parent / "worlds" / "seed_scene.yaml"
+# Every bundled world at a resolution (m) coarse enough for scipy's graph, fine enough to be solvable.
+BUNDLED_WORLD_RESOLUTIONS = [
+    ("seed_scene.yaml", 0.5), ("city.yaml", 0.5), ("forest.yaml", 0.4), ("maze.yaml", 0.5),
+    ("over_under.yaml", 0.5), ("rotorpy_window.json", 0.5),
+]
 RESOLUTIONS = [(0.1, 0.1, 0.1), (0.1, 0.25, 0.15)]
 OFFSETS = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
 
@@ -39,24 +45,31 @@ def random_grid(seed, shape, density, resolution):
     return OccupancyGrid.from_array(occupied, resolution, bounds_min=(-1.0, 2.0, 0.5)), start_cell, goal_cell
 
 
-def csgraph_distance(grid, start_cell, goal_cell):
-    """Shortest centre-to-centre distance (m) by scipy on the explicitly built 26-connected graph."""
+def csgraph_distances(grid, source_cell):
+    """Shortest centre-to-centre distances (m) from source_cell to every cell (inf: unreachable),
+    by scipy's Dijkstra on the explicitly built 26-connected graph of the free cells."""
     occupied = grid.occupied
     shape = occupied.shape
+    index = np.arange(occupied.size).reshape(shape)
     rows, cols, weights = [], [], []
-    for cell in itertools.product(*(range(n) for n in shape)):
-        if occupied[cell]:
-            continue
-        for d in OFFSETS:
-            neighbour = tuple(c + o for c, o in zip(cell, d))
-            if all(0 <= c < n for c, n in zip(neighbour, shape)) and not occupied[neighbour]:
-                rows.append(np.ravel_multi_index(cell, shape))
-                cols.append(np.ravel_multi_index(neighbour, shape))
-                weights.append(float(np.linalg.norm(np.array(d) * grid.resolution)))
+    for d in OFFSETS:
+        # Cells a and b = a + d, both inside the grid.
+        a = tuple(slice(max(0, -o), n - max(0, o)) for o, n in zip(d, shape))
+        b = tuple(slice(max(0, o), n - max(0, -o)) for o, n in zip(d, shape))
+        both_free = ~occupied[a] & ~occupied[b]
+        rows.append(index[a][both_free])
+        cols.append(index[b][both_free])
+        weights.append(np.full(both_free.sum(), np.linalg.norm(np.array(d) * grid.resolution)))
     size = occupied.size
-    graph = scipy.sparse.csr_matrix((weights, (rows, cols)), shape=(size, size))
-    distances = scipy.sparse.csgraph.dijkstra(graph, indices=np.ravel_multi_index(tuple(start_cell), shape))
-    return distances[np.ravel_multi_index(tuple(goal_cell), shape)]
+    graph = scipy.sparse.csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
+    )
+    distances = scipy.sparse.csgraph.dijkstra(graph, indices=np.ravel_multi_index(tuple(source_cell), shape))
+    return distances.reshape(shape)
+
+
+def csgraph_distance(grid, start_cell, goal_cell):
+    return csgraph_distances(grid, start_cell)[tuple(goal_cell)]
 
 
 def polyline_length(points):
@@ -124,6 +137,35 @@ def test_astar_dijkstra_and_python_reference_agree(seed, density, resolution):
     assert astar.nodes_expanded <= dijkstra.nodes_expanded
     assert_valid_path(grid, astar, start, goal)
     assert_valid_path(grid, dijkstra, start, goal)
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_heuristic_is_the_empty_grid_distance(resolution):
+    # A*'s heuristic is exactly the shortest-path distance of the obstacle-free 26-connected grid
+    # (so it is consistent and never overestimates); scipy computes that distance independently.
+    grid = OccupancyGrid.from_array(np.zeros((7, 5, 6), dtype=bool), resolution)
+    cells = np.indices(grid.shape).reshape(3, -1).T
+    for goal_cell in [(0, 0, 0), (3, 2, 4), (6, 4, 5)]:
+        expected = csgraph_distances(grid, goal_cell)[tuple(cells.T)]
+        np.testing.assert_allclose(grid_distance(cells, goal_cell, grid.resolution), expected, rtol=0, atol=EXACT_TOL_M)
+
+
+@pytest.mark.parametrize("world_name, resolution", BUNDLED_WORLD_RESOLUTIONS)
+def test_bundled_world_astar_dijkstra_and_csgraph_agree(world_name, resolution):
+    world = load_world(bundled_path(world_name))
+    grid = OccupancyGrid.from_world(world, resolution=resolution)
+    start_cell, goal_cell = grid.cell_of(world.start), grid.cell_of(world.goal)
+    end_segments = np.linalg.norm(world.start - grid.center_of(start_cell)) + np.linalg.norm(
+        world.goal - grid.center_of(goal_cell)
+    )
+    expected = csgraph_distance(grid, start_cell, goal_cell) + end_segments
+    astar = find_path(grid, world.start, world.goal, "astar")
+    dijkstra = find_path(grid, world.start, world.goal, "dijkstra")
+    assert astar.length_m == pytest.approx(expected, abs=LENGTH_TOL_M)
+    assert dijkstra.length_m == pytest.approx(expected, abs=LENGTH_TOL_M)
+    assert astar.nodes_expanded < dijkstra.nodes_expanded
+    assert_valid_path(grid, astar, world.start, world.goal)
+    assert_valid_path(grid, dijkstra, world.start, world.goal)
 
 
 def test_free_space_straight_and_diagonal_lengths():

@@ -2,24 +2,30 @@
 
 The search runs on flat cell indices of a copy of the grid padded with one blocked cell on every
 side, so the inner loop needs no bounds checks. Step costs are Euclidean in metres and respect an
-anisotropic resolution: a step by d = (di, dj, dk) cells costs ||d * resolution||. A* uses the
-distance in metres between cell centres as its heuristic; it is consistent (by the triangle
-inequality it never exceeds a step cost plus the heuristic of the next cell), so A* closes every
-cell once and returns the same optimal length as Dijkstra (Hart, Nilsson, Raphael 1968), which is
-A* with a zero heuristic.
+anisotropic resolution: a step by d = (di, dj, dk) cells costs ||d * resolution||.
 
-The inner loop is compiled with numba (cache=True, so later processes load it from __pycache__):
-a 4-ary min-heap of (key, flat cell index) pairs, both stored as float64 side by side, with lazy
-deletion (a cell may sit in the heap several times; stale entries are skipped when popped because
-the cell is already closed).
-Per cell it keeps a float64 g (which also encodes unseen / closed / blocked, see _expand_until)
-and an int32 parent: 12 bytes, about 19 MB for the 1.5M-cell seed grid at 0.1 m.
+A*'s heuristic is the exact length of the shortest 26-connected path to the goal cell through an
+empty grid (the 3-D "octile" or diagonal distance; see grid_distance_weights). It is consistent,
+being a shortest-path distance of a graph that contains the search graph, so A* closes every cell
+once and returns the same optimal length as Dijkstra, which is A* with a zero heuristic (Hart,
+Nilsson, Raphael 1968). It is never below the Euclidean distance between the cell centres, so A*
+expands no cell that A* with that heuristic would not (up to ties at the optimal cost): measured
+on worlds/city.yaml at 0.1 m, 302,980 cells instead of 1,142,703.
+
+The search is one numba-compiled function (cache=True, so later processes load it from
+__pycache__) over a 4-ary min-heap of (key, flat cell index) pairs, both stored as float64 side by
+side, with decrease-key: each open cell sits in the heap once, and position_of says where. Lazy
+deletion (pushing a cell again when its cost improves and skipping stale entries) measured 1.7x
+slower for A*, which improves an open cell's cost 1.5 times per expansion (Dijkstra 0.3 times).
+Per cell the search keeps a float64 g (which also encodes unseen / closed / blocked, see
+_search_kernel) and an int32 heap position: 12 bytes, about 19 MB for the 1.5M-cell seed grid at
+0.1 m; the heap holds at most one entry per free cell. The path is read back from g without a
+parent array: a cell's cost is, exactly in floating point, its predecessor's plus the step.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 
 import numba
@@ -69,37 +75,76 @@ def neighbour_offsets(resolution):
     return offsets, costs
 
 
+def grid_distance_weights(resolution):
+    """Weights W (6, 3) of the free-grid distance h(n) = max over rows of W @ n (metres).
+
+    n = (|di|, |dj|, |dk|) is the cell offset between two cells. Without obstacles the shortest
+    26-connected path takes, with n sorted as a >= b >= c on axes p, q, s: c steps along all three
+    axes, b - c along p and q, a - b along p; its length is
+      h = c L_pqs + (b - c) L_pq + (a - b) r_p = a r_p + b (L_pq - r_p) + c (L_pqs - L_pq),
+    with r the resolution and L_pq = sqrt(r_p^2 + r_q^2), L_pqs = ||r||. (Those steps are optimal
+    for any resolution: a step's cost is a concave function of the sum of r^2 over the axes it
+    moves, so it is submodular in the set of axes, and merging two steps into their union and
+    intersection never costs more; the merged steps form a chain of axis sets, and only the
+    chain above has the given per-axis counts.) That is the Lovasz extension of the step cost, and
+    for a submodular function it equals the largest of the six orderings' linear forms, which is
+    how it is evaluated here: six dot products and no branches on the sort.
+
+    Args:
+      resolution: (3,) cell size in metres along x, y, z.
+
+    Returns:
+      (6, 3) float64: row t holds the weights of ordering t of the axes.
+    """
+    resolution = np.asarray(resolution, dtype=np.float64).reshape(3)
+    weights = np.zeros((6, 3))
+    for row, (p, q, s) in enumerate(itertools.permutations(range(3))):
+        length_p = resolution[p]
+        length_pq = np.hypot(resolution[p], resolution[q])
+        length_pqs = np.sqrt(np.sum(resolution**2))
+        weights[row, [p, q, s]] = length_p, length_pq - length_p, length_pqs - length_pq
+    return weights
+
+
+def grid_distance(cells, goal_cell, resolution):
+    """The A* heuristic: free-grid 26-connected distance (m) from cells (..., 3) to goal_cell (3,)."""
+    offsets = np.abs(np.asarray(cells, dtype=np.int64) - np.asarray(goal_cell, dtype=np.int64))
+    return (offsets.astype(np.float64) @ grid_distance_weights(resolution).T).max(axis=-1)
+
+
 # --------------------------------------------------------------------------------------------
 # Compiled kernel
 
 
 # The heap is 4-ary rather than binary and stores each entry as two adjacent float64 values
 # (key in metres, flat cell index, exact below 2**53), so a node's four children lie in 64
-# contiguous bytes and moving an entry touches one place. Measured on the seed scene at 0.1 m, same lazy
-# deletion: A* 0.42 s with a binary heap of separate key/cell arrays, 0.31 s 4-ary, 0.28 s 4-ary
-# interleaved.
+# contiguous bytes and moving an entry touches one place. Measured on the seed scene at 0.1 m
+# (lazy deletion, before decrease-key): A* 0.42 s with a binary heap of separate key/cell
+# arrays, 0.31 s 4-ary, 0.28 s 4-ary interleaved.
 _HEAP_ARITY = 4
 
 
 @numba.njit(cache=True, inline="always")
-def _heap_push(heap, size, key, cell):
-    """Insert (key, cell) into the min-heap of `size` entries; capacity is checked by the caller."""
-    position = size
+def _sift_up(heap, position_of, position, key, cell):
+    """Places (key, cell) at `position` or above it; keeps position_of in step."""
     while position > 0:
         parent = (position - 1) // _HEAP_ARITY
-        if heap[2 * parent] <= key:
+        parent_key = heap[2 * parent]
+        if parent_key <= key:
             break
-        heap[2 * position] = heap[2 * parent]
-        heap[2 * position + 1] = heap[2 * parent + 1]
+        parent_cell = heap[2 * parent + 1]
+        heap[2 * position] = parent_key
+        heap[2 * position + 1] = parent_cell
+        position_of[np.int64(parent_cell)] = position
         position = parent
     heap[2 * position] = key
     heap[2 * position + 1] = cell
-    return size + 1
+    position_of[cell] = position
 
 
 @numba.njit(cache=True, inline="always")
-def _heap_pop(heap, size):
-    """Remove the smallest entry; returns (cell, new size). `size` must be > 0."""
+def _pop(heap, position_of, size):
+    """Removes the smallest entry; returns (cell, new size). `size` must be > 0."""
     top_cell = np.int64(heap[1])
     size -= 1
     if size > 0:
@@ -119,55 +164,83 @@ def _heap_pop(heap, size):
                     best = child
             if best_key >= key:
                 break
+            best_cell = heap[2 * best + 1]
             heap[2 * position] = best_key
-            heap[2 * position + 1] = heap[2 * best + 1]
+            heap[2 * position + 1] = best_cell
+            position_of[np.int64(best_cell)] = position
             position = best
         heap[2 * position] = key
         heap[2 * position + 1] = cell
+        position_of[np.int64(cell)] = position
     return top_cell, size
 
 
-# Status codes of _expand_until.
-_EXHAUSTED = 0
-_FOUND = 1
-_HEAP_FULL = 2
+@numba.njit(cache=True, inline="always")
+def _predecessor(g, flat_offsets, step_costs, cell, g_cell):
+    """A neighbour w of a reached cell with g[w] + step == g_cell exactly, and its cost.
+
+    The cell that last lowered g[cell] is one (g[cell] is its cost plus the step, computed the
+    same way); any other lies on a path of the same cost. Closed cells store -g, blocked and
+    unseen ones decode to +inf and never match. Costs fall at every step, so walking back ends at
+    the start, whose g is 0.
+    """
+    for m in range(26):
+        stored = g[cell - flat_offsets[m]]
+        g_previous = -stored if stored <= 0.0 else stored
+        if g_previous + step_costs[m] == g_cell:
+            return cell - flat_offsets[m], g_previous
+    return -1, np.inf  # unreachable: the search set g_cell from some neighbour
 
 
 @numba.njit(cache=True)
-def _expand_until(
-    g, parent, heap, size, flat_offsets, offsets_ijk, step_costs,
-    stride_i, stride_j, goal, hx2, hy2, hz2, use_heuristic, counters,
+def _search_kernel(
+    free, stride_i, stride_j, start, goal, flat_offsets, offsets_ijk, step_costs,
+    distance_i, distance_j, distance_k, heuristic_weights, use_heuristic,
 ):
-    """The search loop: pops and expands cells until the goal is closed or the heap runs short.
+    """Best-first search on the padded, flattened grid.
 
     g encodes each cell's state so that a neighbour costs one load and one comparison:
-    +inf unseen, >= 0 tentative cost (m) of an open cell, -1 - cost once closed, -inf blocked.
-    A step improves g only if g_new < g[neighbour], which is false for closed and blocked cells.
-    The heap array is an argument and never reassigned here: reassigning it inside the loop
-    made numba reference-count it on every push (measured 0.37 s of 0.64 s for Dijkstra).
+    +inf unseen, > 0 tentative cost (m) of an open cell, -cost once closed (-0.0 for the start),
+    -inf blocked. A step improves g only if g_new < g[neighbour], false for closed and blocked
+    cells since every step costs > 0.
+
+    Args:
+      free: (n,) uint8, 1 for a free cell of the padded grid (its one-cell border is 0).
+      stride_i, stride_j: flat-index strides of i and j in the padded grid (stride of k is 1).
+      start, goal: flat padded indices.
+      flat_offsets: (26,) int64 flat index steps; offsets_ijk: (26, 3) int64 the same in cells.
+      step_costs: (26,) metres.
+      distance_i, distance_j, distance_k: (padded extent,) float64, |index - goal index| per axis.
+      heuristic_weights: (6, 3) from grid_distance_weights.
+      use_heuristic: True for A*, False for Dijkstra.
 
     Returns:
-      (status, size, cost of the goal in metres when status is _FOUND);
-      counters[0] += cells expanded, counters[1] = max heap size.
+      (found, nodes_expanded, cost_m, path flat indices start..goal).
     """
-    capacity = heap.size // 2
+    n = free.size
+    g = np.empty(n, dtype=np.float64)
+    free_cells = 0
+    for c in range(n):
+        if free[c] != 0:
+            g[c] = np.inf
+            free_cells += 1
+        else:
+            g[c] = -np.inf
+    position_of = np.empty(n, dtype=np.int32)
+    heap = np.empty(2 * free_cells, dtype=np.float64)  # each free cell is in it at most once
+    g[start] = 0.0
+    _sift_up(heap, position_of, 0, 0.0, start)
+    size = 1
     nodes_expanded = 0
-    heap_peak = counters[1]
+    found = False
     while size > 0:
-        if capacity - size < 26:
-            counters[0] += nodes_expanded
-            counters[1] = heap_peak
-            return _HEAP_FULL, size, np.inf
-        cell, size = _heap_pop(heap, size)
+        cell, size = _pop(heap, position_of, size)
         g_cell = g[cell]
-        if g_cell < 0.0:
-            continue  # stale entry of a closed cell (lazy deletion)
-        g[cell] = -1.0 - g_cell
+        g[cell] = -g_cell
         nodes_expanded += 1
         if cell == goal:
-            counters[0] += nodes_expanded
-            counters[1] = heap_peak
-            return _FOUND, size, g_cell
+            found = True
+            break
         ci = 0
         cj = 0
         ck = 0
@@ -177,84 +250,40 @@ def _expand_until(
             ck = cell - ci * stride_i - cj * stride_j
         for m in range(26):
             neighbour = cell + flat_offsets[m]
+            g_old = g[neighbour]
             g_new = g_cell + step_costs[m]
-            if g_new < g[neighbour]:
+            if g_new < g_old:
                 g[neighbour] = g_new
-                parent[neighbour] = cell
                 key = g_new
                 if use_heuristic:
-                    # Euclidean distance (m) between the neighbour's and the goal's cell centres.
-                    key += math.sqrt(
-                        hx2[ci + offsets_ijk[m, 0]]
-                        + hy2[cj + offsets_ijk[m, 1]]
-                        + hz2[ck + offsets_ijk[m, 2]]
-                    )
-                size = _heap_push(heap, size, key, neighbour)
-        if size > heap_peak:
-            heap_peak = size
-    counters[0] += nodes_expanded
-    counters[1] = heap_peak
-    return _EXHAUSTED, size, np.inf
-
-
-@numba.njit(cache=True)
-def _search_kernel(
-    free, stride_i, stride_j, start, goal, goal_ijk, resolution, offsets_ijk, step_costs,
-    use_heuristic,
-):
-    """Best-first search on the padded, flattened grid.
-
-    Args:
-      free: (n,) uint8, 1 for a free cell of the padded grid (its one-cell border is 0).
-      stride_i, stride_j: flat-index strides of i and j in the padded grid (stride of k is 1).
-      start, goal: flat padded indices. goal_ijk: (3,) int64 padded indices of the goal.
-      resolution: (3,) metres. offsets_ijk: (26, 3) int64. step_costs: (26,) metres.
-      use_heuristic: True for A*, False for Dijkstra.
-
-    Returns:
-      (found, nodes_expanded, cost_m, path flat indices start..goal, heap peak entries).
-    """
-    n = free.size
-    g = np.empty(n, dtype=np.float64)
-    for c in range(n):
-        g[c] = np.inf if free[c] != 0 else -np.inf
-    parent = np.full(n, -1, dtype=np.int32)
-    flat_offsets = np.empty(26, dtype=np.int64)
-    for m in range(26):
-        flat_offsets[m] = (
-            offsets_ijk[m, 0] * stride_i + offsets_ijk[m, 1] * stride_j + offsets_ijk[m, 2]
-        )
-    # Squared per-axis distances (m^2) from the goal, by padded cell index, for the heuristic.
-    hx2 = ((np.arange(n // stride_i) - goal_ijk[0]) * resolution[0]) ** 2
-    hy2 = ((np.arange(stride_i // stride_j) - goal_ijk[1]) * resolution[1]) ** 2
-    hz2 = ((np.arange(stride_j) - goal_ijk[2]) * resolution[2]) ** 2
-    heap = np.empty(2 * 4096, dtype=np.float64)
-    g[start] = 0.0
-    size = _heap_push(heap, 0, 0.0, start)
-    counters = np.zeros(2, dtype=np.int64)
-    while True:
-        status, size, cost = _expand_until(
-            g, parent, heap, size, flat_offsets, offsets_ijk, step_costs,
-            stride_i, stride_j, goal, hx2, hy2, hz2, use_heuristic, counters,
-        )
-        if status != _HEAP_FULL:
-            break
-        grown = np.empty(2 * heap.size, dtype=np.float64)
-        grown[: 2 * size] = heap[: 2 * size]
-        heap = grown
-    if status == _EXHAUSTED:
-        return False, counters[0], np.inf, np.empty(0, dtype=np.int64), counters[1]
+                    a = distance_i[ci + offsets_ijk[m, 0]]
+                    b = distance_j[cj + offsets_ijk[m, 1]]
+                    c = distance_k[ck + offsets_ijk[m, 2]]
+                    h = 0.0
+                    for row in range(6):
+                        h = max(h, heuristic_weights[row, 0] * a + heuristic_weights[row, 1] * b
+                                + heuristic_weights[row, 2] * c)
+                    key += h
+                if g_old == np.inf:
+                    _sift_up(heap, position_of, size, key, neighbour)
+                    size += 1
+                else:  # decrease-key of an open cell
+                    _sift_up(heap, position_of, position_of[neighbour], key, neighbour)
+    if not found:
+        return False, nodes_expanded, np.inf, np.empty(0, dtype=np.int64)
+    cost = g_cell
     count = 1
     cell = goal
     while cell != start:
-        cell = parent[cell]
+        cell, g_cell = _predecessor(g, flat_offsets, step_costs, cell, g_cell)
         count += 1
     path = np.empty(count, dtype=np.int64)
     cell = goal
-    for m in range(count - 1, -1, -1):
-        path[m] = cell
-        cell = parent[cell]
-    return True, counters[0], cost, path, counters[1]
+    g_cell = cost
+    for index in range(count - 1, -1, -1):
+        path[index] = cell
+        cell, g_cell = _predecessor(g, flat_offsets, step_costs, cell, g_cell)
+    return True, nodes_expanded, cost, path
 
 
 # --------------------------------------------------------------------------------------------
@@ -336,7 +365,7 @@ def find_path(grid, start, goal, planner="astar"):
     Args:
       grid: an OccupancyGrid (bounds_min, bounds_max, resolution (3,) m, occupied (nx, ny, nz)).
       start, goal: points (3,) in metres, world frame.
-      planner: "astar" (Euclidean heuristic) or "dijkstra".
+      planner: "astar" (free-grid distance heuristic) or "dijkstra".
 
     Returns:
       SearchResult; its length is optimal over grid paths (plus the exact end segments).
@@ -359,14 +388,19 @@ def find_path(grid, start, goal, planner="astar"):
     occupied = np.asarray(grid.occupied, dtype=bool)
     resolution = np.asarray(grid.resolution, dtype=np.float64).reshape(3)
     if np.prod(np.asarray(occupied.shape, dtype=np.int64) + 2) >= np.iinfo(np.int32).max:
-        raise ValueError(f"grid of shape {occupied.shape} is too large for int32 parent indices")
+        raise ValueError(f"grid of shape {occupied.shape} is too large for int32 heap positions")
     free, stride_i, stride_j = _padded_free(occupied)
-    start_flat = (start_index[0] + 1) * stride_i + (start_index[1] + 1) * stride_j + start_index[2] + 1
-    goal_flat = (goal_index[0] + 1) * stride_i + (goal_index[1] + 1) * stride_j + goal_index[2] + 1
-    offsets, costs = neighbour_offsets(resolution)
+    padded_shape = np.asarray(occupied.shape, dtype=np.int64) + 2
+    start_ijk = np.asarray(start_index, dtype=np.int64) + 1
     goal_ijk = np.asarray(goal_index, dtype=np.int64) + 1
-    found, nodes_expanded, _, flat_path, _ = _search_kernel(
-        free, stride_i, stride_j, start_flat, goal_flat, goal_ijk, resolution, offsets, costs,
+    strides = np.array([stride_i, stride_j, 1], dtype=np.int64)
+    offsets, costs = neighbour_offsets(resolution)
+    distance_i, distance_j, distance_k = (
+        np.abs(np.arange(padded_shape[axis]) - goal_ijk[axis]).astype(np.float64) for axis in range(3)
+    )
+    found, nodes_expanded, _, flat_path = _search_kernel(
+        free, stride_i, stride_j, int(start_ijk @ strides), int(goal_ijk @ strides), offsets @ strides,
+        offsets, costs, distance_i, distance_j, distance_k, grid_distance_weights(resolution),
         planner == "astar",
     )
     if not found:
