@@ -15,7 +15,9 @@ from drake_quad_tools.bench_planning import (
     benchmark_grid,
     benchmark_minsnap,
     benchmark_plan,
+    benchmark_plan_process,
     benchmark_search,
+    benchmark_search_worlds,
 )
 
 
@@ -121,11 +123,12 @@ def _rows(quick):
            f"{seed['dijkstra_nodes_expanded']} nodes, path {seed['dijkstra_path_length_m']:.3f} m")
     yield ("search peak memory", f"{search['dijkstra_peak_memory_mb']:.0f} MB", "<= 300 MB",
            f"numba first call (compile or cache load) {search['first_call_compile_or_cache_load_s']:.2f} s")
-    big = search["larger_world"]
-    yield (f"A* / Dijkstra, {big['world']} 0.1 m",
-           f"{big['astar_s']:.3f} / {big['dijkstra_s']:.3f} s", "",
-           f"{big['astar_nodes_expanded']} / {big['dijkstra_nodes_expanded']} nodes, "
-           f"grid {big['grid_shape']}, path {big['astar_path_length_m']:.2f} m")
+    for name, row in benchmark_search_worlds(repeats=repeats).items():
+        yield (f"A* / Dijkstra, {name} 0.1 m", f"{row['astar_s']:.3f} / {row['dijkstra_s']:.3f} s",
+               "A* <= Dijk.",
+               f"{row['astar_nodes_expanded']} / {row['dijkstra_nodes_expanded']} nodes, CPU "
+               f"{row['astar_cpu_s']:.3f} / {row['dijkstra_cpu_s']:.3f} s, grid {row['grid_shape']}, "
+               f"path {row['astar_path_length_m']:.3f} m")
     py = search["pure_python"]
     yield (f"pure-Python heapq A* at {py['resolution_m']} m", f"{py['python_astar_s']:.3f} s", "",
            f"numba A* {py['numba_astar_s'] * 1e3:.1f} ms on the same grid: "
@@ -166,6 +169,13 @@ def _rows(quick):
            f"{planned['plan_s']:.2f} s, {planned['peak_rss_mb']:.0f} MB", "<= 5 s, 1 GB",
            f"grid {planned['timings_s']['grid']:.2f} s, search {planned['timings_s']['search']:.2f} s, "
            f"prune {planned['timings_s']['prune']:.2f} s, collision {planned['timings_s']['collision']:.2f} s")
+
+    process = benchmark_plan_process(runs=3 if quick else 5)
+    yield (f"`drake-quad plan {process['scenario']}`, new process", f"{process['wall_s']:.2f} s", "<= 2 s",
+           f"CPU {process['cpu_s']:.2f} s; plan() {process['plan_s']:.3f} s, outside it "
+           f"{process['outside_plan_s']:.2f} s (start, imports, files); median of {process['runs']}")
+    yield (f"  its search, numba cache load included", f"{process['search_s']:.3f} s", "<= 0.4 s",
+           f"first run (fills numba's cache) {process['first_run_s']:.2f} s")
 
     flight = benchmark_flight(bundled_path("seed_case2.yaml"), repeats=1 if quick else 3)
     yield ("seed case 2 flight (SE(3), RK3)", f"{flight['realtime_factor']:.0f}x real time",

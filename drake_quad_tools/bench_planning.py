@@ -5,9 +5,13 @@ Wall-clock timings for `drake-quad bench`; never called by the library or by tim
 
 from __future__ import annotations
 
+import json
 import math
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,7 +32,7 @@ from drake_quad.planning.search import (
     find_path,
 )
 from drake_quad.planning.trajectory_collision import _BERNSTEIN, find_collisions
-from drake_quad.resources import bundled_path
+from drake_quad.resources import bundled_files, bundled_path
 from drake_quad_tools.reference import (
     min_snap_dense_inverse,
     min_snap_kkt_reference,
@@ -122,18 +126,19 @@ def _world_row(grid, start, goal, repeats):
     return row
 
 
-def benchmark_search(*, resolution=0.1, coarse_resolution=0.4, repeats=5, larger_world=None):
-    """Time A* and Dijkstra on the seed scene, a larger world, and pure-Python A* on a coarse grid.
+def benchmark_search(*, resolution=0.1, coarse_resolution=0.4, repeats=5):
+    """Time A* and Dijkstra on the seed scene, and pure-Python A* on a coarse grid.
+
+    Every bundled world's A* against Dijkstra: benchmark_search_worlds.
 
     Wall times are the best of `repeats` calls after a warm-up call (the warm-up's time, numba's
     compile or cache load, is reported separately); CPU times (process_time) are reported too,
     because on a shared machine the wall time includes waiting for a core.
 
     Args:
-      resolution: grid resolution in metres for the seed-scene and larger-world rows.
+      resolution: grid resolution in metres of the seed-scene rows.
       coarse_resolution: resolution of the grid on which the pure-Python A* is compared.
       repeats: timed repetitions.
-      larger_world: path of the larger world (default worlds/city.yaml, 7.2 M cells at 0.1 m).
 
     Returns:
       dict of measured numbers: times in seconds, memory in MB, lengths in metres.
@@ -175,14 +180,101 @@ def benchmark_search(*, resolution=0.1, coarse_resolution=0.4, repeats=5, larger
         "numba_nodes_expanded": numba_result.nodes_expanded,
         "cost_difference_m": abs(python_cost - numba_cost),
     }
-
-    larger_world = larger_world or bundled_path("city.yaml")
-    big = load_world(larger_world)
-    big_grid = OccupancyGrid.from_world(big, resolution=resolution)
-    row = _world_row(big_grid, big.start, big.goal, repeats)
-    row["world"] = Path(larger_world).name
-    out["larger_world"] = row
     return out
+
+
+def bundled_world_files():
+    """{name: path} of every bundled world: the bundled files load_world reads, but seed_scene.txt
+    (seed_scene.yaml in the study's text format)."""
+    from drake_quad.errors import WorldError
+    from drake_quad.planning.world import load_world
+
+    worlds = {}
+    for name, path in bundled_files().items():
+        if path.suffix == ".txt":
+            continue
+        try:
+            load_world(path)
+        except WorldError:
+            continue  # a scenario
+        worlds[name] = path
+    return worlds
+
+
+def benchmark_search_worlds(*, resolution=0.1, repeats=5):
+    """A* and Dijkstra on every bundled world from its own start to its goal, same run.
+
+    Each world's two planners are timed alternately (A*, Dijkstra, A*, ...) so that a change of
+    machine load hits both alike; times are medians of `repeats` wall times (the numba kernel is
+    loaded before). Target: A* no slower than Dijkstra on any world.
+
+    Returns:
+      {world name: {grid_shape, cells, astar_s, dijkstra_s, astar_cpu_s, dijkstra_cpu_s,
+      astar_nodes_expanded, dijkstra_nodes_expanded, astar_path_length_m, dijkstra_path_length_m}}.
+    """
+    from drake_quad.planning.world import load_world
+
+    find_path(OccupancyGrid.from_array(np.zeros((3, 3, 3), dtype=bool), 1.0), (0.5,) * 3, (2.5,) * 3)
+    rows = {}
+    for name, path in bundled_world_files().items():
+        world = load_world(path)
+        grid = OccupancyGrid.from_world(world, resolution=resolution)
+        row = {"grid_shape": list(grid.shape), "cells": int(grid.occupied.size)}
+        wall = {planner: [] for planner in PLANNERS}
+        cpu = {planner: [] for planner in PLANNERS}
+        for _ in range(repeats):
+            for planner in PLANNERS:
+                wall0, cpu0 = time.perf_counter(), time.process_time()
+                result = find_path(grid, world.start, world.goal, planner)
+                cpu[planner].append(time.process_time() - cpu0)
+                wall[planner].append(time.perf_counter() - wall0)
+                row[f"{planner}_nodes_expanded"] = result.nodes_expanded
+                row[f"{planner}_path_length_m"] = result.length_m
+        for planner in PLANNERS:
+            row[f"{planner}_s"] = statistics.median(wall[planner])
+            row[f"{planner}_cpu_s"] = statistics.median(cpu[planner])
+        rows[name] = row
+    return rows
+
+
+def benchmark_plan_process(scenario="seed_case1", *, runs=5):
+    """`drake-quad plan SCENARIO` in new processes: whole wall time and the search's share.
+
+    A first run fills numba's cache (its time is reported apart); each of `runs` later runs is a
+    new interpreter that imports everything and loads the compiled search from the cache. The
+    search time is plan.json's timings_s.search, which includes that cache load, as the first
+    search of a process does.
+
+    Returns:
+      dict: first_run_s, and medians over the runs of wall_s (whole process), cpu_s (its user +
+      system time, which waiting for a core on a loaded machine does not inflate), search_s,
+      plan_s (plan() alone) and outside_plan_s (interpreter start, imports, input and output
+      files).
+    """
+    command = [sys.executable, "-m", "drake_quad_tools.cli", "plan", str(bundled_path(scenario))]
+    samples = {"wall_s": [], "cpu_s": [], "search_s": [], "plan_s": []}
+    first_run_s = None
+    with tempfile.TemporaryDirectory() as out:
+        for run in range(runs + 1):
+            children = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run(command + ["--out", out], check=True, capture_output=True, cwd=out)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            if run == 0:
+                first_run_s = wall
+                continue
+            timings = json.loads((Path(out) / "plan.json").read_text())["timings_s"]
+            samples["cpu_s"].append(after.ru_utime + after.ru_stime - children.ru_utime - children.ru_stime)
+            samples["wall_s"].append(wall)
+            samples["search_s"].append(timings["search"])
+            samples["plan_s"].append(timings["total"])
+    result = {key: statistics.median(values) for key, values in samples.items()}
+    result["outside_plan_s"] = statistics.median(
+        wall - plan for wall, plan in zip(samples["wall_s"], samples["plan_s"])
+    )
+    result.update(scenario=scenario, runs=runs, first_run_s=first_run_s)
+    return result
 
 
 def _median_time(function, repeats):
