@@ -24,14 +24,15 @@ from drake_quad.planning.box_index import BoxIndex
 from drake_quad.planning.geometry import inflate_boxes
 
 # Memory the grid and the search take per cell (bytes): the occupancy array (bool, 1 B), and in
-# drake_quad.planning.search the padded free mask (uint8, 1 B), g (float64, 8 B) and parent
-# (int32, 4 B), plus 2 B for the search's heap, whose peak held at most 3.5% of the cells on
-# every bundled world (16 B an entry, capacity doubled as it grows).
+# drake_quad.planning.search the padded free mask (uint8, 1 B), g (float64, 8 B) and the heap
+# position (int32, 4 B), plus 2 B for the search's heap, whose peak held at most 3.5% of the cells
+# on every bundled world (16 B an entry; it is reserved for every free cell, but only the pages
+# it reaches become resident).
 GRID_BYTES_PER_CELL = 1
 SEARCH_BYTES_PER_CELL = 15
 # Default memory limit of the grid and the search (bytes): fits a laptop.
 DEFAULT_MAX_MEMORY_BYTES = 2 * 1024**3
-# The search's int32 parent indices address at most this many (padded) cells.
+# The search's int32 heap positions address at most this many (padded) cells.
 MAX_SEARCH_CELLS = np.iinfo(np.int32).max - 1
 
 
