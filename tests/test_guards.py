@@ -77,7 +77,7 @@ def _open_room(start, goal):
     ("goal", (2.0, 2.0, 3.0), "0 m from the z max wall (z = 3)"),
     ("goal", (2.0, 2.0, 0.0), "0 m from the floor (z = 0)"),
     ("start", (2.0, 2.0, 0.1), "a start exactly on the floor (z = 0) is a take-off"),
-    ("start", (5.0, 2.0, 1.5), "outside the bounds, 1 m beyond the x max wall"),
+    ("start", (5.0, 2.0, 1.5), "is outside the bounds [0, 0, 0] -> [4, 4, 3]"),
 ])
 def test_start_and_goal_must_keep_the_margins_from_the_walls(which, point, expected):
     points = {"start": (1.0, 1.0, 1.5), "goal": (3.0, 3.0, 1.5), which: point}

@@ -132,14 +132,15 @@ def check_point_clear_of_bounds(point, which: str, bounds_min, bounds_max, margi
     takeoff = bool(takeoff_allowed and p[2] == lo[2])
     text = ", ".join(f"{v:g}" for v in p)
     bounds_text = f"[{', '.join(f'{v:g}' for v in lo)}] -> [{', '.join(f'{v:g}' for v in hi)}]"
+    if np.any(p < lo) or np.any(p > hi):
+        raise PointError(f"{which} ({text}) is outside the bounds {bounds_text}")
     for axis, name in enumerate("xyz"):
         for side, distance, wall in (("min", p[axis] - lo[axis], lo[axis]), ("max", hi[axis] - p[axis], hi[axis])):
             if takeoff and axis == 2 and side == "min":
                 continue
             if distance < margin[axis]:
                 face = "floor" if (axis, side) == (2, "min") else f"{name} {side} wall"
-                place = ("outside the bounds, " if distance < 0 else "") + \
-                    f"{abs(distance):g} m {'beyond' if distance < 0 else 'from'} the {face} ({name} = {wall:g})"
+                place = f"{distance:g} m from the {face} ({name} = {wall:g})"
                 hint = (f"; a start exactly on the floor (z = {lo[2]:g}) is a take-off and allowed"
                         if (axis, side) == (2, "min") and which == "start" else "")
                 raise PointError(
