@@ -5,6 +5,7 @@ solvers and studies. They import the library; the library never imports them.
   bench.py                   drake-quad bench: every stage against its target
   bench_planning.py, bench_control.py, bench_outputs.py   the benchmarks per stage
   controller_timing.py       per-call and closed-loop timings of any controller
+  profile_flight.py          cProfile of one flight: what Python runs per derivative evaluation
   reference.py               slow reference solvers the tests compare against
   study.py                   the controller study
 """

@@ -379,7 +379,7 @@ class BacksteppingController(Controller):
     def __init__(self, *, vehicle: VehicleParams, gains: BacksteppingGains | None = None):
         super().__init__(vehicle=vehicle)
         gains = BacksteppingGains() if gains is None else gains
-        self._params = backstepping_parameters(self._vehicle, gains)[np.newaxis]
+        self._params = backstepping_parameters(self._vehicle, gains)[None]
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains)
         self.DeclareContinuousState(INTEGRAL_STATE_SIZE)
@@ -406,9 +406,9 @@ class BacksteppingController(Controller):
 
     def _law(self, context):
         """Runs backstepping_control on this context into the scratch outputs."""
-        state = self._state_port.Eval(context)[np.newaxis]
-        desired = self._desired_port.Eval(context)[np.newaxis]
-        chi = context.get_continuous_state_vector().get_value()[np.newaxis]
+        state = self._state_port.Eval(context)[None]
+        desired = self._desired_port.Eval(context)[None]
+        chi = context.get_continuous_state_vector().get_value()[None]
         if backstepping_control(state, desired, chi, self._params, self._rotor_thrusts, self._chi_dot,
                                 self._thrust_vector) >= 0:
             status, _, _, _, F = backstepping_terms(state[0], desired[0], chi[0], self._params[0])

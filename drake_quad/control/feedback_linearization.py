@@ -340,7 +340,7 @@ class FeedbackLinearizationController(Controller):
     def __init__(self, *, vehicle: VehicleParams, gains: FeedbackLinearizationGains | None = None):
         super().__init__(vehicle=vehicle)
         gains = FeedbackLinearizationGains() if gains is None else gains
-        self._params = feedback_linearization_parameters(self._vehicle, gains)[np.newaxis]
+        self._params = feedback_linearization_parameters(self._vehicle, gains)[None]
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains, position_poles_per_s=list(gains.position_poles_per_s),
                                           yaw_poles_per_s=list(gains.yaw_poles_per_s))
@@ -381,9 +381,9 @@ class FeedbackLinearizationController(Controller):
 
     def _law(self, context):
         """Runs feedback_linearization_control on this context into the scratch outputs."""
-        state = self._state_port.Eval(context)[np.newaxis]
-        desired = self._desired_port.Eval(context)[np.newaxis]
-        controller_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        state = self._state_port.Eval(context)[None]
+        desired = self._desired_port.Eval(context)[None]
+        controller_state = context.get_continuous_state_vector().get_value()[None]
         if feedback_linearization_control(state, desired, controller_state, self._params,
                                           self._rotor_thrusts, self._derivative) >= 0:
             phi, theta = float(state[0, 6]), float(state[0, 7])

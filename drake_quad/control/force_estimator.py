@@ -265,7 +265,7 @@ class ForceEstimator(LeafSystem):
         self._config = dataclasses.replace(config)
         self._vehicle = dataclasses.replace(vehicle, inertia_kg_m2=[float(v) for v in vehicle.inertia_kg_m2])
         self._m = float(vehicle.mass_kg)
-        self._params = force_estimator_parameters(self._vehicle, self._config)[np.newaxis]
+        self._params = force_estimator_parameters(self._vehicle, self._config)[None]
         # Scratch rows for the kernels (batch of one), reused on every evaluation.
         self._derivatives = np.zeros((1, OBSERVER_STATE_SIZE))
         self._rates = np.zeros((1, 6))
@@ -336,8 +336,8 @@ class ForceEstimator(LeafSystem):
             [m * vx, m * vy, m * vz, 0.0, 0.0, 0.0])
 
     def _outputs(self, context):
-        state = self._state_port.Eval(context)[np.newaxis]
-        observer_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        state = self._state_port.Eval(context)[None]
+        observer_state = context.get_continuous_state_vector().get_value()[None]
         force_estimator_outputs(state, observer_state, self._params, self._rates, self._momentum_residual)
 
     def CalcExternalForceEstimate(self, context, output: BasicVector):
@@ -352,8 +352,8 @@ class ForceEstimator(LeafSystem):
         output.SetFromVector(self._momentum_residual[0])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        state = self._state_port.Eval(context)[np.newaxis]
-        thrusts = self._rotor_thrusts_port.Eval(context)[np.newaxis]
-        observer_state = context.get_continuous_state_vector().get_value()[np.newaxis]
+        state = self._state_port.Eval(context)[None]
+        thrusts = self._rotor_thrusts_port.Eval(context)[None]
+        observer_state = context.get_continuous_state_vector().get_value()[None]
         force_estimator_derivatives(state, thrusts, observer_state, self._params, self._derivatives)
         derivatives.SetFromVector(self._derivatives[0])

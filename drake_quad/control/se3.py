@@ -426,7 +426,7 @@ class Se3Controller(Controller):
         _check_gains(gains)
         # A private copy: later edits to the caller's object do not change this controller.
         self._gains = dataclasses.replace(gains)
-        self._params = se3_parameters(self._vehicle, self._gains)[np.newaxis]
+        self._params = se3_parameters(self._vehicle, self._gains)[None]
         # Scratch rows for the kernel (batch of one), reused on every evaluation.
         self._no_force_estimate = np.zeros((1, FORCE_ESTIMATE_SIZE))
         self._force_estimate = np.zeros((1, FORCE_ESTIMATE_SIZE))
@@ -448,8 +448,8 @@ class Se3Controller(Controller):
 
     def _law(self, context):
         """Runs se3_control on this context's inputs into the scratch outputs."""
-        state = self._state_port.Eval(context)[np.newaxis]
-        desired = self._desired_port.Eval(context)[np.newaxis]
+        state = self._state_port.Eval(context)[None]
+        desired = self._desired_port.Eval(context)[None]
         force_estimate = self._no_force_estimate
         if self._force_estimate_port.HasValue(context):
             force_estimate = self._force_estimate

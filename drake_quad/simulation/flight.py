@@ -2,8 +2,7 @@
 
 The Diagram (see diagrams/diagram_graph.py for a picture):
 
-  TrajectorySource (planned p_WD and derivatives up to snap) --+
-  ConstantVectorSource (psi_d, 0, 0) ----------- Multiplexer --+--> controller.desired
+  TrajectorySource "desired" (planned p_WD through snap, then psi_d, 0, 0) --> controller.desired
   QuadrotorPlant.state ---------------------------------------------> controller.state
   controller.rotor_thrusts -----------------------------------------> QuadrotorPlant.rotor_thrusts
     (through PrioritizedAllocation and RotorDynamics for a vehicle with rotor limits or lag,
@@ -15,10 +14,10 @@ QuadrotorPlant.state and controller.rotor_thrusts and feeds controller.external_
 (a function of the estimator's own state) and controller.external_force_estimate_rates (which
 read the plant state, never the rotor thrusts), so the loop has no algebraic loop.
 
-VectorLogSinks record the state, the reference, the attitude error, the rotor thrusts and the
-external force at a fixed period. A Simulator monitor stops the run when the vehicle's centre
-of mass enters a true (uninflated) box, reaches the floor or leaves the bounds: the collision is
-reported, not raised.
+One VectorLogSink records the state, the reference, the attitude error, the rotor thrusts and
+the external force (joined by a Multiplexer) at a fixed period. A Simulator monitor stops the
+run when the vehicle's centre of mass enters a true (uninflated) box, reaches the floor or
+leaves the bounds: the collision is reported, not raised.
 """
 
 import dataclasses
@@ -30,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from drake_quad.control.base import Controller
 from drake_quad.control.force_estimator import ForceEstimator
@@ -56,7 +55,9 @@ class FlightDiagram:
     plant: QuadrotorPlant
     controller: Controller
     force_injector: ExternalForceInjector
-    loggers: dict  # signal name -> VectorLogSink
+    # The one VectorLogSink of every logged signal, and each signal's columns in its data.
+    logger: VectorLogSink
+    log_columns: dict[str, slice]
     force_estimator: ForceEstimator | None = None
 
 
@@ -139,16 +140,22 @@ def build_flight_diagram(scenario, plan, *, controller_vehicle=None) -> FlightDi
         logged.append(("external_force_estimate",
                        estimator.get_external_force_estimate_output_port()))
 
-    period = scenario.simulation.log_period_s
-    loggers = {}
-    for name, port in logged:
-        logger = LogVectorOutput(port, builder, period)
-        logger.set_name(f"log_{name}")
-        loggers[name] = logger
+    # One logger of all the signals side by side: each VectorLogSink adds its own periodic
+    # event, which the Simulator handles on every step (measured 0.4 us per derivative
+    # evaluation per logger on seed case 2).
+    signals = builder.AddNamedSystem("logged_signals", Multiplexer([port.size() for _, port in logged]))
+    columns, start = {}, 0
+    for index, (name, port) in enumerate(logged):
+        builder.Connect(port, signals.get_input_port(index))
+        columns[name] = slice(start, start + port.size())
+        start += port.size()
+    logger = LogVectorOutput(signals.get_output_port(), builder, scenario.simulation.log_period_s)
+    logger.set_name("log")
     diagram = builder.Build()
     diagram.set_name("drake_quad_flight")
     return FlightDiagram(diagram=diagram, plant=plant, controller=controller,
-                         force_injector=forces, loggers=loggers, force_estimator=estimator)
+                         force_injector=forces, logger=logger, log_columns=columns,
+                         force_estimator=estimator)
 
 
 class CollisionMonitor:
@@ -255,29 +262,19 @@ def _make_simulator(flight: FlightDiagram, scenario, x0):
 
 
 def _read_log(flight: FlightDiagram, root_context) -> FlightLog:
-    def data(name):
-        logger = flight.loggers[name]
-        log = logger.FindLog(root_context)
-        return log.sample_times().copy(), log.data().T.copy()
+    log = flight.logger.FindLog(root_context)
+    data = log.data().T
+    columns = flight.log_columns
 
-    t, state = data("state")
-    n = len(t)
-    # All loggers share the period; a terminated run may leave one a sample short.
-    desired = data("desired")[1]
-    attitude_error = data("attitude_error")[1]
-    thrusts = data("rotor_thrusts")[1]
-    force = data("external_force")[1]
-    estimate = data("external_force_estimate")[1] if "external_force_estimate" in flight.loggers else None
-    commands = data("rotor_thrust_commands")[1]
-    status = data("allocation_status")[1] if "allocation_status" in flight.loggers else None
-    n = min(n, len(desired), len(attitude_error), len(thrusts), len(force), len(commands),
-            len(estimate) if estimate is not None else n, len(status) if status is not None else n)
-    return FlightLog(t_s=t[:n], state=state[:n], desired=desired[:n],
-                     attitude_error=attitude_error[:n, 0], rotor_thrusts_N=thrusts[:n],
-                     external_force_W_N=force[:n],
-                     external_force_estimate_W_N=None if estimate is None else estimate[:n],
-                     rotor_thrust_commands_N=commands[:n],
-                     allocation_status=None if status is None else status[:n])
+    def signal(name):
+        return data[:, columns[name]].copy() if name in columns else None
+
+    return FlightLog(t_s=log.sample_times().copy(), state=signal("state"), desired=signal("desired"),
+                     attitude_error=signal("attitude_error")[:, 0], rotor_thrusts_N=signal("rotor_thrusts"),
+                     external_force_W_N=signal("external_force"),
+                     external_force_estimate_W_N=signal("external_force_estimate"),
+                     rotor_thrust_commands_N=signal("rotor_thrust_commands"),
+                     allocation_status=signal("allocation_status"))
 
 
 def _progress_printer(total_s):

@@ -167,7 +167,7 @@ class QuadrotorPlant(LeafSystem):
         self._params = dataclasses.replace(
             params, inertia_kg_m2=[float(v) for v in params.inertia_kg_m2]
         )
-        self._kernel_params = plant_parameters(self._params)[np.newaxis]
+        self._kernel_params = plant_parameters(self._params)[None]
         # Scratch rows for the kernel, reused on every evaluation.
         self._no_force = np.zeros((1, 3))
         self._derivatives = np.zeros((1, STATE_SIZE))
@@ -200,10 +200,10 @@ class QuadrotorPlant(LeafSystem):
         return plant
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        state = context.get_continuous_state_vector().get_value()[np.newaxis]
-        thrusts = self._rotor_thrusts_port.Eval(context)[np.newaxis]
+        state = context.get_continuous_state_vector().get_value()[None]
+        thrusts = self._rotor_thrusts_port.Eval(context)[None]
         force_port = self._external_force_port
-        force = force_port.Eval(context)[np.newaxis] if force_port.HasValue(context) else self._no_force
+        force = force_port.Eval(context)[None] if force_port.HasValue(context) else self._no_force
         if quadrotor_derivatives(state, thrusts, force, self._kernel_params, self._derivatives) >= 0:
             self._raise_singularity(context, state[0])
         derivatives.SetFromVector(self._derivatives[0])
