@@ -21,7 +21,17 @@ DATA_SUFFIXES = (".yaml", ".txt", ".json")
 
 def _data_root() -> pathlib.Path:
     # A wheel installs the package as plain files, so the Traversable is a real folder.
-    return pathlib.Path(str(importlib.resources.files(DATA_PACKAGE)))
+    try:
+        return pathlib.Path(str(importlib.resources.files(DATA_PACKAGE)))
+    except ModuleNotFoundError:
+        # drake_quad imported from the top of a clone (`python -m pytest` puts the working
+        # folder first on sys.path) after a non-editable `pip install .`: the clone has no
+        # drake_quad/worlds, its data is the top-level worlds/ folder that pyproject.toml
+        # installs as drake_quad.worlds.
+        checkout = pathlib.Path(__file__).resolve().parent.parent / "worlds"
+        if (checkout / "__init__.py").is_file():
+            return checkout
+        raise
 
 
 def bundled_files() -> dict[str, pathlib.Path]:

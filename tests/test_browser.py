@@ -1,14 +1,18 @@
 """System test: flight.html renders in headless Chromium without script errors.
 
-Drives Debian's /usr/bin/chromium (never a downloaded browser) through Playwright, takes
-screenshots until the WebGL scene has drawn, and looks for pixels of the obstacle's hue and of
-the vehicle's hue: Meshcat's background and grid are grey, so saturated pixels of those hues
-can only come from the scene's objects.
+Drives the system Chromium (Debian's /usr/bin/chromium; never a downloaded browser) through
+Playwright, takes screenshots until the WebGL scene has drawn, and looks for pixels of the
+obstacle's hue and of the vehicle's hue: Meshcat's background and grid are grey, so saturated
+pixels of those hues can only come from the scene's objects.
+
+Without Chromium the test is skipped, with the reason in pytest's summary; with the
+environment variable DRAKE_QUAD_REQUIRE_BROWSER=1 (set by .ci/run) it fails instead.
 """
 
 import colorsys
 import io
 import math
+import os
 import pathlib
 import shutil
 import time
@@ -25,7 +29,10 @@ from drake_quad.simulation.forces import ForcePulse
 from drake_quad.simulation.log import FlightLog
 from drake_quad.vehicle import VehicleParams
 
-CHROMIUM = "/usr/bin/chromium"
+# The system Chromium: Debian's package installs /usr/bin/chromium, Ubuntu's chromium-browser.
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or "/usr/bin/chromium"
+# Set to 1 (as .ci/run does) to make a missing Chromium a failure instead of a skip.
+REQUIRE_BROWSER_VARIABLE = "DRAKE_QUAD_REQUIRE_BROWSER"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
                  "--enable-unsafe-swiftshader", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
@@ -86,15 +93,24 @@ def _write_flight_html(path: pathlib.Path) -> None:
         path=path, meshcat=Meshcat())
 
 
+def require_chromium(chromium: str = CHROMIUM) -> None:
+    """Skips the calling test when no system Chromium is installed (fails instead when
+    DRAKE_QUAD_REQUIRE_BROWSER=1)."""
+    if pathlib.Path(chromium).is_file():
+        return
+    reason = (f"no system Chromium ({chromium} is missing): install it with "
+              "`apt-get install chromium`; this test never downloads a browser")
+    if os.environ.get(REQUIRE_BROWSER_VARIABLE) == "1":
+        pytest.fail(f"{reason} ({REQUIRE_BROWSER_VARIABLE}=1 requires it)")
+    pytest.skip(reason)
+
+
 def test_flight_html_renders_in_headless_chromium(tmp_path):
-    if not pathlib.Path(CHROMIUM).exists():
-        pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium package "
-                    "(apt-get install chromium); this test never downloads a browser")
+    require_chromium()
     try:
         from playwright.sync_api import sync_playwright
-    except ImportError as error:
-        pytest.fail(f"Playwright for Python is missing ({error}): pip install playwright")
-    assert shutil.which(CHROMIUM)
+    except ImportError as error:  # a test dependency: pip install '.[test]'
+        pytest.fail(f"Playwright for Python is missing ({error}): pip install '.[test]'")
 
     html = tmp_path / "flight.html"
     _write_flight_html(html)
@@ -140,3 +156,14 @@ def test_flight_html_renders_in_headless_chromium(tmp_path):
         f"(screenshot in {tmp_path})")
     assert not page_errors, f"uncaught exceptions in flight.html: {page_errors}"
     assert not console_errors, f"console errors in flight.html: {console_errors}"
+
+
+@pytest.mark.parametrize("required", [False, True])
+def test_a_missing_chromium_skips_or_fails_as_the_environment_says(monkeypatch, required):
+    if required:
+        monkeypatch.setenv(REQUIRE_BROWSER_VARIABLE, "1")
+    else:
+        monkeypatch.delenv(REQUIRE_BROWSER_VARIABLE, raising=False)
+    expected = pytest.fail.Exception if required else pytest.skip.Exception
+    with pytest.raises(expected, match="no system Chromium"):
+        require_chromium("/nonexistent/chromium")

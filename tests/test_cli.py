@@ -197,3 +197,22 @@ def test_fly_writes_report(tmp_path):
     # 50 Hz or finer.
     assert max(b - a for a, b in zip(samples["t"], samples["t"][1:])) <= 0.02 + 1e-9
     assert report["artifacts"] == {}
+
+
+def test_bundled_data_is_found_from_the_top_of_a_clone(tmp_path):
+    """`python -m pytest` at the top of a clone after a non-editable install imports the
+    clone's drake_quad, which has no drake_quad/worlds: the data is the clone's worlds/."""
+    import shutil
+
+    repository = pathlib.Path(__file__).resolve().parent.parent
+    clone = tmp_path / "clone"
+    shutil.copytree(repository / "drake_quad", clone / "drake_quad",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(repository / "worlds", clone / "worlds")
+    # -S: no site-packages, so no installed or editable drake_quad can supply the data.
+    run = subprocess.run([sys.executable, "-S", "-c",
+                          "from drake_quad import resources; "
+                          "print(resources.bundled_path('seed_case2'))"],
+                         cwd=clone, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert pathlib.Path(run.stdout.strip()) == (clone / "worlds" / "seed_case2.yaml").resolve()
