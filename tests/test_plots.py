@@ -123,15 +123,81 @@ def test_pulse_intervals_are_shaded_and_clipped_to_the_log(flight):
             np.testing.assert_allclose(spans, [[2.0, 3.5], [7.0, DURATION_S]])
 
 
-def test_rotor_thrust_lines_are_the_logged_thrusts(flight):
+def test_each_rotor_has_its_own_panel_with_its_logged_thrust(flight):
     figures = plots.make_figures(scenario_name="s", world=flight.world, plan=flight.plan,
                                  log=flight.log, pulses=PULSES)
-    (axes,) = figures["rotor_thrusts"].axes
-    assert len(axes.lines) == 4
-    for rotor, line in enumerate(axes.lines):
+    panels = figures["rotor_thrusts"].axes
+    assert len(panels) == 4
+    for rotor, axes in enumerate(panels):
+        (line,) = axes.lines
         expected = 3.6 + (0.1 * (rotor + 1)) * np.sin(flight.log.t_s)
         np.testing.assert_allclose(line.get_ydata(), expected, atol=EXACT_TOLERANCE)
-    assert "(N)" in axes.get_ylabel()
+        assert axes.get_title(loc="left").startswith(f"rotor {rotor + 1}")
+        assert "(N)" in axes.get_ylabel()
+        # Shared limits: the panels compare at a glance. No spike, so no off-scale note.
+        assert axes.get_ylim() == panels[0].get_ylim()
+        assert "off scale" not in axes.get_title(loc="left")
+
+
+def test_off_scale_windows_are_found_where_the_values_leave_the_axis():
+    t_s = np.round(np.arange(0.0, 10.0, 0.01), 10)
+    values = np.full(t_s.size, 3.6)
+    values[0:5] = [600.0, -20.0, 40.0, 9.0, 7.0]   # t = 0.00-0.04 s
+    values[500] = 0.5                               # t = 5.00 s, alone
+    values[700:703] = [8.0, 3.6, 8.5]               # t = 7.00 and 7.02 s: one window
+    windows = plots.off_scale_windows(t_s, values, 1.0, 6.0)
+    assert windows == [(0.0, 0.04, -20.0, 600.0), (5.0, 5.0, 0.5, 0.5), (7.0, 7.02, 8.0, 8.5)]
+    assert plots.off_scale_windows(t_s, np.full(t_s.size, 3.6), 1.0, 6.0) == []
+
+
+def test_the_off_scale_note_names_each_window(flight):
+    import dataclasses
+
+    thrusts = flight.log.rotor_thrusts_N.copy()
+    thrusts[0:3, 0] = [-600.0, 600.0, 50.0]   # rotor 1 at t = 0.00-0.02 s
+    thrusts[500, 0] = 40.0                    # and alone at t = 5.00 s
+    log = dataclasses.replace(flight.log, rotor_thrusts_N=thrusts)
+    figures = plots.make_figures(scenario_name="s", world=flight.world, plan=flight.plan,
+                                 log=log, pulses=PULSES)
+    panels = figures["rotor_thrusts"].axes
+    low, high = plots.thrust_axis_limits(thrusts)
+    assert panels[0].get_ylim() == pytest.approx((low, high))
+    assert panels[0].get_title(loc="left") == (
+        "rotor 1 (+x_B); off scale: -600.0 to 600.0 N at t = 0.00-0.02 s; 40.0 N at t = 5.00 s")
+    for axes in panels[1:]:
+        assert "off scale" not in axes.get_title(loc="left")
+
+
+@pytest.mark.parametrize("late_peak", [False, True])
+def test_peak_notes_stay_clear_of_the_legend_and_inside_their_panels(flight, late_peak):
+    import dataclasses
+
+    log, peak_m, peak_s = flight.log, ERROR_AMPLITUDE_M, 0.0
+    if late_peak:  # near the right end, where a legend in the panel's corner would sit
+        peak_m, peak_s = 0.3, 0.85 * DURATION_S
+        state = log.state.copy()
+        state[:, 0] = log.desired[:, 0] + peak_m * np.exp(-((log.t_s - peak_s) / 0.3) ** 2)
+        state[:, 1:3] = log.desired[:, 1:3]
+        log = dataclasses.replace(log, state=state,
+                                  attitude_error=0.03 * np.exp(-((log.t_s - peak_s) / 0.3) ** 2))
+    figure = plots.make_figures(scenario_name="s", world=flight.world, plan=flight.plan,
+                                log=log, pulses=PULSES)["errors"]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(figure)  # the canvas write_plots renders with (PNG)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    (legend,) = figure.legends
+    legend_box = legend.get_window_extent(renderer)
+    for axes in figure.axes:
+        (note,) = axes.texts
+        assert note.get_text().startswith("max ")
+        box = note.get_window_extent(renderer)
+        assert not box.overlaps(legend_box)
+        assert axes.get_window_extent(renderer).contains(box.x0, box.y0)
+        assert axes.get_window_extent(renderer).contains(box.x1, box.y1)
+    # The note of |e_p| quotes the plotted maximum.
+    assert figure.axes[0].texts[0].get_text() == f"max {peak_m:.3g} m at {peak_s:.1f} s"
 
 
 def test_planned_speed_and_acceleration_match_the_derivatives(flight):

@@ -2,7 +2,7 @@
 the planned trajectory's speed and acceleration.
 
   errors.png              (a) position error |e_p| (m) and attitude error Psi against time
-  rotor_thrusts.png       (b) the thrust of each rotor (N) against time
+  rotor_thrusts.png       (b) the thrust of each rotor (N) against time, one panel per rotor
   world_3d.png            boxes, grid path, pruned waypoints, planned and flown paths
   trajectory_profile.png  planned speed |v| (m/s) and acceleration |a| (m/s^2) against time
 
@@ -31,6 +31,12 @@ MAX_SEGMENT_LINES = 80
 
 # The thrust axis spans these percentiles of the samples (plus a margin); see _thrusts_figure.
 THRUST_AXIS_PERCENTILE = 0.5
+# The error panels reach this multiple of their largest value: room for the peak's note.
+PEAK_HEADROOM = 1.2
+# Off-scale samples closer in time than this (s) form one window of the off-scale note.
+OFF_SCALE_MERGE_GAP_S = 0.5
+# The off-scale note lists at most this many windows per rotor.
+MAX_OFF_SCALE_WINDOWS = 3
 PLOT_NAMES = ("errors", "rotor_thrusts", "world_3d", "trajectory_profile")
 
 
@@ -105,6 +111,52 @@ def plot_data(*, world, plan, log, pulses=()) -> dict:
     }
 
 
+def off_scale_windows(t_s, values, low, high, *, merge_gap_s=OFF_SCALE_MERGE_GAP_S):
+    """The time windows in which `values` leave [low, high], with their extremes.
+
+    Off-scale samples less than merge_gap_s apart belong to one window.
+
+    Args:
+      t_s: (N,) sample times (s), increasing.
+      values: (N,) samples (any unit).
+    Returns:
+      list of (t_first_s, t_last_s, min value, max value) of the off-scale samples of each
+      window, in time order.
+    """
+    t_s, values = np.asarray(t_s, dtype=float), np.asarray(values, dtype=float)
+    off = np.nonzero((values < low) | (values > high))[0]
+    if off.size == 0:
+        return []
+    # A new window starts wherever the next off-scale sample is merge_gap_s or more later.
+    starts = np.concatenate([[0], np.nonzero(np.diff(t_s[off]) >= merge_gap_s)[0] + 1])
+    ends = np.concatenate([starts[1:], [off.size]])
+    return [(float(t_s[off[a]]), float(t_s[off[b - 1]]), float(values[off[a:b]].min()),
+             float(values[off[a:b]].max())) for a, b in zip(starts, ends)]
+
+
+def _window_text(windows) -> str:
+    parts = []
+    for t_first, t_last, lowest, highest in windows[:MAX_OFF_SCALE_WINDOWS]:
+        when = f"t = {t_first:.2f} s" if t_last == t_first else f"t = {t_first:.2f}-{t_last:.2f} s"
+        values = f"{lowest:.1f} N" if f"{lowest:.1f}" == f"{highest:.1f}" else \
+            f"{lowest:.1f} to {highest:.1f} N"
+        parts.append(f"{values} at {when}")
+    more = len(windows) - MAX_OFF_SCALE_WINDOWS
+    return "off scale: " + "; ".join(parts) + (f"; {more} more windows" if more > 0 else "")
+
+
+def _annotate_peak(axes, t_s, values, text) -> None:
+    """Marks the largest value and writes `text` just above it (no sample is higher, so no
+    curve crosses it), extending towards the wider side of the time axis."""
+    peak = int(np.argmax(values))
+    t_peak, value = t_s[peak], values[peak]
+    axes.plot([t_peak], [value], "o", color=axes.lines[-1].get_color(), ms=4)
+    right_half = t_peak > 0.5 * (t_s[0] + t_s[-1])
+    axes.annotate(text, (t_peak, value), textcoords="offset points",
+                  xytext=(4, 4) if not right_half else (-4, 4),
+                  ha="right" if right_half else "left", va="bottom", fontsize=9)
+
+
 def _shade_pulses(axes, intervals) -> None:
     for k, (start, end) in enumerate(intervals):
         axes.axvspan(start, end, color=PULSE_SHADE_RGBA, lw=0,
@@ -125,50 +177,64 @@ def _errors_figure(Figure, data, scenario_name):
     for axes in (top, bottom):
         _shade_pulses(axes, data["pulse_intervals_s"])
         axes.grid(True, alpha=0.3)
-    top.plot(t_s, e_p, color="#1f4e9c", lw=1.4, label="|e_p|")
+    top.plot(t_s, e_p, color="#1f4e9c", lw=1.4, label="position error |e_p|")
     top.set_ylabel("position error |e_p| (m)")
-    peak = int(np.argmax(e_p))
-    top.plot([t_s[peak]], [e_p[peak]], "o", color="#1f4e9c", ms=4)
-    top.annotate(f"max {e_p[peak]:.3f} m at {t_s[peak]:.1f} s", (t_s[peak], e_p[peak]),
-                 textcoords="offset points", xytext=(8, -4), fontsize=9)
-    top.legend(loc="upper right", fontsize=9)
-    bottom.plot(t_s, psi, color="#b03a2e", lw=1.4, label="Psi")
+    _annotate_peak(top, t_s, e_p, f"max {e_p.max():.3g} m at {t_s[np.argmax(e_p)]:.1f} s")
+    bottom.plot(t_s, psi, color="#b03a2e", lw=1.4, label="attitude error Psi")
     bottom.set_ylabel("attitude error Psi (-)")
     bottom.set_xlabel("time t (s)")
-    bottom.legend(loc="upper right", fontsize=9)
-    top.set_ylim(bottom=0.0)
-    bottom.set_ylim(bottom=0.0)
+    _annotate_peak(bottom, t_s, psi, f"max {psi.max():.3g} at {t_s[np.argmax(psi)]:.1f} s")
+    # Headroom above each peak for its note; the legend sits below the panels, clear of both.
+    for axes, values in ((top, e_p), (bottom, psi)):
+        axes.set_ylim(0.0, PEAK_HEADROOM * float(values.max()) if values.max() > 0 else 1.0)
     top.set_xlim(t_s[0], t_s[-1])
+    handles, labels = top.get_legend_handles_labels()
+    more = bottom.get_legend_handles_labels()
+    figure.legend(handles + more[0][-1:], labels + more[1][-1:], loc="outside lower center",
+                  fontsize=9, ncols=3)
     figure.suptitle(f"{scenario_name}: (a) position error |e_p| and attitude error Psi")
     return figure
 
 
+def thrust_axis_limits(thrusts_N) -> tuple[float, float]:
+    """The thrust axis (N) of rotor_thrusts.png: the THRUST_AXIS_PERCENTILE to
+    100 - THRUST_AXIS_PERCENTILE percentiles of all rotors' samples, plus a margin."""
+    low, high = np.percentile(thrusts_N, [THRUST_AXIS_PERCENTILE, 100.0 - THRUST_AXIS_PERCENTILE])
+    pad = 0.15 * (high - low) + 0.5
+    return float(low - pad), float(high + pad)
+
+
 def _thrusts_figure(Figure, data, scenario_name):
-    figure = Figure(figsize=(8.0, 4.5), layout="constrained")
-    axes = figure.subplots()
-    _shade_pulses(axes, data["pulse_intervals_s"])
-    for rotor in range(4):
-        axes.plot(data["t_s"], data["rotor_thrusts_N"][:, rotor], color=ROTOR_COLOURS[rotor],
-                  lw=1.2, label=ROTOR_LABELS[rotor])
-    axes.set_xlabel("time t (s)")
-    axes.set_ylabel("rotor thrust f_i (N)")
-    axes.set_xlim(data["t_s"][0], data["t_s"][-1])
+    # One panel per rotor: opposite rotors (1 and 3, 2 and 4) differ only by the small torque
+    # commands, so on one axes their traces would lie on top of each other.
+    figure = Figure(figsize=(8.0, 7.5), layout="constrained")
+    panels = figure.subplots(4, 1, sharex=True, sharey=True)
+    t_s, thrusts = data["t_s"], data["rotor_thrusts_N"]
     # A brief spike (the study's initial 10 degree yaw error against its small drag-torque
     # coefficient asks for hundreds of newtons for a few milliseconds) would flatten every other
-    # curve: scale the axis to the bulk of the samples and say what lies off it.
-    thrusts = data["rotor_thrusts_N"]
-    low, high = np.percentile(thrusts, [THRUST_AXIS_PERCENTILE, 100.0 - THRUST_AXIS_PERCENTILE])
-    pad = 0.15 * (high - low) + 0.5
-    if thrusts.min() < low - pad or thrusts.max() > high + pad:
-        axes.set_ylim(low - pad, high + pad)
-        off = np.nonzero((thrusts < low - pad) | (thrusts > high + pad))[0]
-        axes.annotate(f"off scale: {thrusts.min():.1f} to {thrusts.max():.1f} N during "
-                      f"t = {data['t_s'][off[0]]:.2f}-{data['t_s'][off[-1]]:.2f} s",
-                      (0.01, 0.97), xycoords="axes fraction", va="top", fontsize=9,
-                      bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8})
-    axes.grid(True, alpha=0.3)
-    figure.legend(loc="outside lower center", fontsize=9, ncols=5)
-    axes.set_title(f"{scenario_name}: (b) thrust of each rotor")
+    # curve: scale the axis to the bulk of the samples and say, per rotor, what lies off it
+    # and when.
+    low, high = thrust_axis_limits(thrusts)
+    clipped = thrusts.min() < low or thrusts.max() > high
+    for rotor, axes in enumerate(panels):
+        _shade_pulses(axes, data["pulse_intervals_s"])
+        axes.plot(t_s, thrusts[:, rotor], color=ROTOR_COLOURS[rotor], lw=1.2,
+                  label=ROTOR_LABELS[rotor])
+        axes.set_ylabel(f"f_{rotor + 1} (N)")
+        axes.grid(True, alpha=0.3)
+        # The rotor's name and what of it lies off the axis, above the panel (clear of data).
+        windows = off_scale_windows(t_s, thrusts[:, rotor], low, high) if clipped else []
+        axes.set_title(ROTOR_LABELS[rotor] + (f"; {_window_text(windows)}" if windows else ""),
+                       loc="left", fontsize=9, color=ROTOR_COLOURS[rotor])
+    if clipped:
+        panels[0].set_ylim(low, high)
+    panels[-1].set_xlabel("time t (s)")
+    panels[0].set_xlim(t_s[0], t_s[-1])
+    handles, labels = panels[0].get_legend_handles_labels()
+    if "force pulse" in labels:
+        figure.legend([handles[labels.index("force pulse")]], ["force pulse"],
+                      loc="outside lower center", fontsize=9)
+    figure.suptitle(f"{scenario_name}: (b) thrust of each rotor")
     return figure
 
 
