@@ -4,13 +4,24 @@ the sweep's wall time.
 
   python diagrams/controller_study.py [--cases 50] [--workers N] [--out docs] [--seed 0]
                                       [--duration S] [--configurations NAME ...]
+                                      [--vehicle PRESET]
+
+With --vehicle the same cases and seeds fly that vehicle preset (drake_quad.vehicle; its rotor
+limits, motor lag and SE(3) gains) and the outputs are controller_study_PRESET.md and .png.
 """
 
 import argparse
 import pathlib
 import sys
+import tempfile
 
-from drake_quad_tools.study import CONFIGURATIONS, StudyConfig, run_study, study_markdown, write_outputs
+import yaml
+
+from drake_quad.outputs.files import write_text_atomic
+from drake_quad.resources import resolve_input
+from drake_quad.vehicle import load_vehicle
+from drake_quad_tools.study import (CONFIGURATIONS, StudyConfig, run_study, study_markdown, write_outputs,
+                                    write_plot)
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -28,21 +39,53 @@ def main(argv=None):
                         help="simulated seconds per flight (default: each scenario's)")
     parser.add_argument("--configurations", nargs="+", choices=list(CONFIGURATIONS),
                         default=None, help="default: every configuration this checkout has")
+    parser.add_argument("--vehicle", default=None, metavar="PRESET",
+                        help="fly this vehicle preset instead of each scenario's (e.g. study_limited)")
     args = parser.parse_args(argv)
+    if args.vehicle is not None:
+        load_vehicle(args.vehicle)  # an unknown preset fails here, naming the known ones
     configurations = tuple(args.configurations or CONFIGURATIONS)
-    config = StudyConfig(seed=args.seed, cases=args.cases, workers=args.workers,
-                         duration_s=args.duration, configurations=configurations)
-    try:
-        config.validate()
-    except ValueError as error:
-        parser.error(str(error))
-    study = run_study(config)
-    paths = write_outputs(study, args.out)
-    print(study_markdown(study))
+    with tempfile.TemporaryDirectory() as folder:
+        paths = {}
+        if args.vehicle is not None:
+            paths = {f"case{n}_path": str(_with_vehicle(f"seed_case{n}.yaml", args.vehicle, folder))
+                     for n in (1, 2)}
+        config = StudyConfig(seed=args.seed, cases=args.cases, workers=args.workers,
+                             duration_s=args.duration, configurations=configurations, **paths)
+        try:
+            config.validate()
+        except ValueError as error:
+            parser.error(str(error))
+        study = run_study(config)
+        # The tables read the scenario files again (their vehicle), so write them in here.
+        markdown = study_markdown(study)
+        if args.vehicle is None:
+            paths = write_outputs(study, args.out)
+        else:
+            command = f"--cases {args.cases} --seed {args.seed}"
+            markdown = markdown.replace("# Controller study", f"# Controller study: vehicle `{args.vehicle}`", 1)
+            markdown = markdown.replace(f"{command}`", f"{command} --vehicle {args.vehicle}`", 1)
+            stem = f"controller_study_{args.vehicle}"
+            paths = {"markdown": write_text_atomic(args.out / f"{stem}.md", markdown),
+                     "plot": write_plot(study, args.out / f"{stem}.png")}
+    print(markdown)
     print(f"sweep: {len(study.sweep_results)} flights in {study.sweep_wall_time_s:.1f} s wall "
           f"time with {study.workers} workers; seed cases: {study.seed_wall_time_s:.1f} s")
     print(f"wrote {paths['markdown']} and {paths['plot']}")
     return 0
+
+
+def _with_vehicle(scenario_name, vehicle, folder) -> pathlib.Path:
+    """A copy of a bundled seed scenario flying `vehicle`, with the gains of its tuning (the
+    file's own gains are for the study's vehicle); same name, so the tables read the same."""
+    source = resolve_input(scenario_name)
+    data = yaml.safe_load(source.read_text())
+    data["world"] = str((source.parent / data["world"]).resolve())
+    data["vehicle"] = vehicle
+    data.pop("gains", None)
+    path = pathlib.Path(folder) / scenario_name
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ import numpy as np
 
 from drake_quad.resources import bundled_path
 from drake_quad_tools.bench_control import benchmark_evaluation_cost, benchmark_kernels
+from drake_quad_tools.bench_vehicles import benchmark_feasibility, benchmark_limited_flight
 from drake_quad_tools.bench_planning import (
     benchmark_grid,
     benchmark_minsnap,
@@ -178,6 +179,14 @@ def _rows(quick):
     yield (f"  its search, numba cache load included", f"{process['search_s']:.3f} s", "<= 0.4 s",
            f"first run (fills numba's cache) {process['first_run_s']:.2f} s")
 
+    feasible = benchmark_feasibility(repeats=3 if quick else 5)
+    yield ("feasibility check, seed case 1 plan", f"{feasible['check_s'] * 1e3:.1f} ms", "<= 50 ms",
+           f"study_limited, {feasible['samples']} samples at 1 ms; plan {feasible['plan_without_vehicle_s']:.3f} s "
+           f"-> {feasible['plan_with_vehicle_s']:.3f} s; numba first call {feasible['first_call_s']:.2f} s")
+    yield ("feasibility time scaling, seed scene c_tau 5000", f"{feasible['scaling_s'] * 1e3:.1f} ms",
+           "<= 50 ms", f"study_limited: {feasible['fast_duration_s']:.2f} s trajectory slowed "
+           f"x{feasible['time_scale']:.3f}")
+
     flight = benchmark_flight(bundled_path("seed_case2.yaml"), repeats=1 if quick else 3)
     yield ("seed case 2 flight (SE(3), RK3)", f"{flight['realtime_factor']:.0f}x real time",
            ">= 60x",
@@ -199,6 +208,11 @@ def _rows(quick):
            f"{kernels['se3_us_at_1']:.2f} / {kernels['se3_us_per_vehicle_at_batch']:.2f} us", "",
            f"plant derivatives kernel {kernels['plant_us_at_1']:.2f} / "
            f"{kernels['plant_us_per_vehicle_at_batch']:.2f} us")
+
+    limited = benchmark_limited_flight(repeats=1 if quick else 3)
+    yield ("seed case 2 flight, study_limited", f"{limited['realtime_factor']:.0f}x real time", "",
+           f"rotor lag, limits and allocation: {limited['sim_duration_s']:.0f} s in "
+           f"{limited['wall_time_s']:.2f} s, {limited['steps']} steps")
 
     outputs = benchmark_outputs(bundled_path("seed_case2.yaml"))
     yield ("Meshcat recording + flight.html", f"{outputs['record_html_s']:.2f} s", "<= 2 s",

@@ -121,6 +121,13 @@ def cmd_plan(args):
           f"path {result.search.length_m:.2f} m, {len(result.pruned_path)} pruned waypoints, "
           f"{len(result.waypoints) - 1} segments, trajectory {result.trajectory.end_time():.2f} s "
           f"({result.inserted_waypoints} waypoints inserted), planned in {t['total']:.3f} s")
+    f = result.feasibility
+    low, high = f.rotor_thrust_required_N
+    print(f"  vehicle {scenario.vehicle.preset or 'from the scenario'}: rotor thrusts {low:.3g} to {high:.3g} N"
+          + (f" within [{f.rotor_thrust_allowed_N[0]:.3g}, {f.rotor_thrust_allowed_N[1]:.3g}] N "
+             f"(limits less the {f.margin:.0%} margin), time scale {f.time_scale:.3f}"
+             if scenario.vehicle.has_thrust_limits else " (no rotor limits)")
+          + f"; max tilt {f.max_tilt_rad:.2f} rad, max body rate {f.max_body_rate_rad_s:.2f} rad/s")
     print(f"wrote {path}")
     return 0
 
@@ -207,6 +214,12 @@ def _flight_summary(scenario, result):
                         else f"back under 2 cm {recovery:.2f} s after")
                      + ("" if pulse.force_estimate_error_N is None
                         else f"; force estimate within {pulse.force_estimate_error_N:.3f} N"))
+    if scenario.vehicle.has_thrust_limits:
+        lines.append(f"  rotor limits: {m.saturated_samples} saturated samples "
+                     f"({m.saturated_samples_after_transient} after the transient); allocation gave up "
+                     f"yaw in {m.allocation_yaw_reduced_samples}, scaled roll/pitch in "
+                     f"{m.allocation_roll_pitch_scaled_samples}, clipped thrust in "
+                     f"{m.allocation_thrust_clipped_samples} samples")
     if result.collision is not None:
         c = result.collision
         lines.append(f"  COLLISION with {c.obstacle} at t = {c.time_s:.3f} s, position "

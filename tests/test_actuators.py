@@ -130,3 +130,12 @@ def test_x_layout_plant_turns_by_the_moment_of_each_rotor_position():
     moment = sum(np.cross(p, [0.0, 0.0, fi]) for p, fi in zip(positions, f))
     moment[2] = vehicle.drag_torque_coefficient_m * (f[0] - f[1] + f[2] - f[3])
     np.testing.assert_allclose(derivatives[9:12], moment / np.asarray(vehicle.inertia_kg_m2), rtol=1e-12, atol=1e-9)
+
+
+def test_seed_case_2_on_study_limited_recovers_from_every_pulse_within_3_s():
+    scenario = with_vehicle(load_scenario(WORLDS / "seed_case2.yaml"), "study_limited")
+    result = fly(scenario)
+    assert result.collision is None
+    assert len(result.metrics.pulses) == 3
+    for pulse in result.metrics.pulses:
+        assert pulse.recovery_s is not None and pulse.recovery_s <= 3.0, pulse

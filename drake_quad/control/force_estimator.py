@@ -308,16 +308,17 @@ class ForceEstimator(LeafSystem):
     @staticmethod
     def AddToBuilder(*, builder, vehicle: VehicleParams, config: "ForceEstimatorConfig | None" = None,
                      plant=None, controller=None, feed_rates: bool = True,
-                     name: str = "force_estimator") -> "ForceEstimator":
+                     rotor_thrusts=None, name: str = "force_estimator") -> "ForceEstimator":
         """Adds a named ForceEstimator to builder and returns it. With plant, plant.state feeds
-        its state; with controller, controller.rotor_thrusts feeds its rotor_thrusts and its
-        estimate feeds controller.external_force_estimate."""
+        its state; with controller, controller.rotor_thrusts (or the OutputPort `rotor_thrusts`
+        when given: the thrusts acting on the plant, after allocation and rotor lag) feeds its
+        rotor_thrusts and its estimate feeds controller.external_force_estimate."""
         estimator = builder.AddSystem(ForceEstimator(vehicle=vehicle, config=config))
         estimator.set_name(name)
         if plant is not None:
             builder.Connect(plant.get_state_output_port(), estimator.get_state_input_port())
         if controller is not None:
-            builder.Connect(controller.get_rotor_thrusts_output_port(),
+            builder.Connect(rotor_thrusts or controller.get_rotor_thrusts_output_port(),
                             estimator.get_rotor_thrusts_input_port())
             builder.Connect(estimator.get_external_force_estimate_output_port(),
                             controller.get_external_force_estimate_input_port())

@@ -33,6 +33,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_quad.outputs.files import write_text_atomic
 from drake_quad.rotations import rotation_from_euler_zxy
+from drake_quad.vehicle import LAYOUTS, rotor_positions_B_m
 
 # Colours, chosen so that each element has its own hue and the vehicle's hue (magenta) is
 # unlike the worlds' obstacle colours (the browser test finds the vehicle and the obstacles by
@@ -143,25 +144,29 @@ def _add_world(meshcat: Meshcat, world) -> None:
     meshcat.SetLineSegments(f"{ROOT}/world/frame", start, end, 1.0, _rgba(BOUNDS_FRAME_RGBA))
 
 
-def _add_vehicle(meshcat: Meshcat, arm_length_m: float) -> str:
-    """Adds the quadrotor at true size; returns its frame's path. "+" layout (plant.py):
-    rotor 1 on +x_B, 2 on +y_B, 3 on -x_B, 4 on -y_B."""
-    d = float(arm_length_m)
+def _add_vehicle(meshcat: Meshcat, vehicle) -> str:
+    """Adds the quadrotor at true size; returns its frame's path. Rotors where the plant has
+    them (drake_quad.vehicle.rotor_positions_B_m: "+" or "x" layout); rotor 1 marked."""
+    d = float(vehicle.arm_length_m)
     if not d > 0:
-        raise ValueError(f"VehicleParams.arm_length_m must be positive, got {arm_length_m!r}")
-    vehicle = f"{ROOT}/vehicle"
+        raise ValueError(f"VehicleParams.arm_length_m must be positive, got {vehicle.arm_length_m!r}")
+    path_B = f"{ROOT}/vehicle"
     color = _rgba(VEHICLE_RGBA)
-    meshcat.SetObject(f"{vehicle}/body", MeshcatBox(*BODY_SIZE_M), color)
-    meshcat.SetObject(f"{vehicle}/arm_x", MeshcatBox(2 * d, ARM_WIDTH_M, ARM_WIDTH_M), color)
-    meshcat.SetObject(f"{vehicle}/arm_y", MeshcatBox(ARM_WIDTH_M, 2 * d, ARM_WIDTH_M), color)
+    meshcat.SetObject(f"{path_B}/body", MeshcatBox(*BODY_SIZE_M), color)
+    # arm_x joins rotors 1 and 3, arm_y rotors 2 and 4: along x_B and y_B for "+", turned by
+    # the layout's angle alpha_0 for "x".
+    arms_R_BA = RotationMatrix.MakeZRotation(LAYOUTS[vehicle.layout])
+    meshcat.SetObject(f"{path_B}/arm_x", MeshcatBox(2 * d, ARM_WIDTH_M, ARM_WIDTH_M), color)
+    meshcat.SetObject(f"{path_B}/arm_y", MeshcatBox(ARM_WIDTH_M, 2 * d, ARM_WIDTH_M), color)
+    for arm in ("arm_x", "arm_y"):
+        meshcat.SetTransform(f"{path_B}/{arm}", RigidTransform(arms_R_BA, [0.0, 0.0, 0.0]))
     # Cylinder axes are z_B already: discs lie in the rotor plane.
-    rotor_positions_B = [(d, 0.0), (0.0, d), (-d, 0.0), (0.0, -d)]
-    for number, (x, y) in enumerate(rotor_positions_B, start=1):
-        path = f"{vehicle}/rotor_{number}"
+    for number, (x, y, _) in enumerate(rotor_positions_B_m(vehicle), start=1):
+        path = f"{path_B}/rotor_{number}"
         rgba = FRONT_ROTOR_RGBA if number == 1 else ROTOR_RGBA
         meshcat.SetObject(path, Cylinder(ROTOR_RADIUS_M, ROTOR_THICKNESS_M), _rgba(rgba))
-        meshcat.SetTransform(path, RigidTransform([x, y, ROTOR_HEIGHT_M]))
-    return vehicle
+        meshcat.SetTransform(path, RigidTransform([float(x), float(y), ROTOR_HEIGHT_M]))
+    return path_B
 
 
 def _add_force_arrow(meshcat: Meshcat, path: str, force_W_N: np.ndarray) -> RotationMatrix:
@@ -239,7 +244,7 @@ def record_flight(*, meshcat: Meshcat, world, vehicle, planned_trajectory, log, 
     planned_W = planned_trajectory.vector_values(np.linspace(t0, t1, count))
     meshcat.SetLine(f"{ROOT}/planned", np.asfortranarray(planned_W), 2.0, _rgba(PLANNED_RGBA))
 
-    vehicle_path = _add_vehicle(meshcat, vehicle.arm_length_m)
+    vehicle_path = _add_vehicle(meshcat, vehicle)
     arrows = []
     for index, pulse in enumerate(pulses):
         force_W_N = np.asarray(pulse.force_W_N, dtype=float).reshape(3)

@@ -10,7 +10,8 @@ The Diagram (see diagrams/diagram_graph.py for a picture):
   ExternalForceInjector.external_force -----------------------------> QuadrotorPlant.external_force
 
 With `estimate_forces` (SE(3) controller only) a ForceEstimator ("force_estimator") reads
-QuadrotorPlant.state and controller.rotor_thrusts and feeds controller.external_force_estimate
+QuadrotorPlant.state and the rotor thrusts acting on it (controller.rotor_thrusts, or the rotor
+dynamics' output for a vehicle with limits or lag) and feeds controller.external_force_estimate
 (a function of the estimator's own state) and controller.external_force_estimate_rates (which
 read the plant state, never the rotor thrusts), so the loop has no algebraic loop.
 
@@ -136,7 +137,7 @@ def build_flight_diagram(scenario, plan, *, controller_vehicle=None) -> FlightDi
         estimator = ForceEstimator.AddToBuilder(
             builder=builder, vehicle=controller_vehicle or scenario.vehicle,
             config=scenario.force_estimator, plant=plant, controller=controller,
-            name="force_estimator")
+            rotor_thrusts=loop.rotor_thrusts, name="force_estimator")
         logged.append(("external_force_estimate",
                        estimator.get_external_force_estimate_output_port()))
 
