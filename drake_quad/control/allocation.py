@@ -16,6 +16,7 @@ Within the limits the result is B^-1 [u1, M_B] exactly, so an unsaturated flight
 
 import math
 
+import numba
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -25,10 +26,12 @@ from drake_quad.vehicle import VehicleParams, inverse_mixer_matrix, mixer_matrix
 STATUS_SIZE = 3  # [lambda (roll/pitch scale), mu (yaw scale), thrust clipped (0 or 1)]
 
 
-def _largest_scale(base, direction, low, high):
+@numba.njit(cache=True)
+def _largest_scale(base, direction, low, high):  # pragma: no cover (compiled)
     """Largest s in [0, 1] with low <= base + s direction <= high for all four rotors."""
     scale = 1.0
-    for b, d in zip(base, direction):
+    for i in range(4):
+        b, d = base[i], direction[i]
         if d > 0.0 and b + d > high:
             scale = min(scale, max(0.0, (high - b) / d))
         elif d < 0.0 and b + d < low:
@@ -36,29 +39,39 @@ def _largest_scale(base, direction, low, high):
     return scale
 
 
+@numba.njit(cache=True)
+def allocation_kernel(command, mixer, inverse_mixer, low, high, thrusts, status):  # pragma: no cover
+    """allocate() compiled: writes thrusts (4,) and status (3,) = [lambda, mu, clipped].
+    Compiled because it runs on every derivative evaluation (the same maths in Python took
+    40% of a limited vehicle's flight)."""
+    wrench = mixer @ command
+    u1 = min(max(wrench[0], 4.0 * low), 4.0 * high)
+    base = np.full(4, 0.25 * u1)
+    roll_pitch = inverse_mixer[:, 1] * wrench[1] + inverse_mixer[:, 2] * wrench[2]
+    lam = _largest_scale(base, roll_pitch, low, high)
+    with_roll_pitch = base + lam * roll_pitch
+    yaw = inverse_mixer[:, 3] * wrench[3]
+    mu = _largest_scale(with_roll_pitch, yaw, low, high) if lam == 1.0 else 0.0
+    for i in range(4):
+        thrusts[i] = min(max(with_roll_pitch[i] + mu * yaw[i], low), high)
+    status[0], status[1], status[2] = lam, mu, 1.0 if u1 != wrench[0] else 0.0
+
+
 def allocate(rotor_thrust_commands_N, *, mixer, inverse_mixer, low_N, high_N):
     """The prioritized allocation of the module docstring.
 
     Args:
         rotor_thrust_commands_N: the controller's rotor thrusts (4,) N, i.e. B^-1 [u1, M_B].
-        mixer, inverse_mixer: B and B^-1 (4x4, nested sequences or arrays).
+        mixer, inverse_mixer: B and B^-1 (4x4).
         low_N, high_N: each rotor's thrust limits (N); -inf / inf for none.
 
     Returns:
-        (rotor thrusts (4 floats, N) within [low_N, high_N], lambda, mu, thrust_clipped).
+        (rotor thrusts (4,) N within [low_N, high_N], lambda, mu, thrust_clipped).
     """
-    command = [float(v) for v in rotor_thrust_commands_N]
-    u1, M_x, M_y, M_z = (sum(row[j] * command[j] for j in range(4)) for row in mixer)
-    u1_limited = min(max(u1, 4.0 * low_N), 4.0 * high_N)
-    clipped = u1_limited != u1
-    base = [0.25 * u1_limited] * 4
-    roll_pitch = [row[1] * M_x + row[2] * M_y for row in inverse_mixer]
-    lam = _largest_scale(base, roll_pitch, low_N, high_N)
-    with_roll_pitch = [b + lam * d for b, d in zip(base, roll_pitch)]
-    yaw = [row[3] * M_z for row in inverse_mixer]
-    mu = _largest_scale(with_roll_pitch, yaw, low_N, high_N) if lam == 1.0 else 0.0
-    thrusts = [min(max(b + mu * d, low_N), high_N) for b, d in zip(with_roll_pitch, yaw)]
-    return thrusts, lam, mu, clipped
+    thrusts, status = np.empty(4), np.empty(STATUS_SIZE)
+    allocation_kernel(np.asarray(rotor_thrust_commands_N, dtype=float), np.asarray(mixer, dtype=float),
+                      np.asarray(inverse_mixer, dtype=float), float(low_N), float(high_N), thrusts, status)
+    return thrusts, float(status[0]), float(status[1]), bool(status[2])
 
 
 class PrioritizedAllocation(LeafSystem):
@@ -82,8 +95,8 @@ class PrioritizedAllocation(LeafSystem):
     def __init__(self, *, vehicle: VehicleParams):
         super().__init__()
         vehicle.validate()
-        self._mixer = tuple(tuple(row) for row in mixer_matrix(vehicle).tolist())
-        self._inverse_mixer = tuple(tuple(row) for row in inverse_mixer_matrix(vehicle).tolist())
+        self._mixer = np.ascontiguousarray(mixer_matrix(vehicle))
+        self._inverse_mixer = np.ascontiguousarray(inverse_mixer_matrix(vehicle))
         self._low = -math.inf if vehicle.rotor_thrust_min_N is None else float(vehicle.rotor_thrust_min_N)
         self._high = math.inf if vehicle.rotor_thrust_max_N is None else float(vehicle.rotor_thrust_max_N)
         self._command_port = self.DeclareVectorInputPort("rotor_thrust_commands", 4)
@@ -103,12 +116,13 @@ class PrioritizedAllocation(LeafSystem):
         return self._status_port
 
     def _allocate(self, context):
-        return allocate(self._command_port.Eval(context), mixer=self._mixer, inverse_mixer=self._inverse_mixer,
-                        low_N=self._low, high_N=self._high)
+        thrusts, status = np.empty(4), np.empty(STATUS_SIZE)
+        allocation_kernel(self._command_port.Eval(context), self._mixer, self._inverse_mixer, self._low,
+                          self._high, thrusts, status)
+        return thrusts, status
 
     def CalcRotorThrusts(self, context, output: BasicVector):
         output.SetFromVector(self._allocate(context)[0])
 
     def CalcAllocationStatus(self, context, output: BasicVector):
-        _, lam, mu, clipped = self._allocate(context)
-        output.SetFromVector(np.array([lam, mu, 1.0 if clipped else 0.0]))
+        output.SetFromVector(self._allocate(context)[1])
