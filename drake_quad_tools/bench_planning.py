@@ -251,7 +251,8 @@ def benchmark_plan_process(scenario="seed_case1", *, runs=5):
       plan_s (plan() alone) and outside_plan_s (interpreter start, imports, input and output
       files).
     """
-    command = [sys.executable, "-m", "drake_quad_tools.cli", "plan", str(bundled_path(scenario))]
+    # The bundled name, as a user types it; the runs' folder holds no file of that name.
+    command = [sys.executable, "-m", "drake_quad_tools.cli", "plan", scenario]
     samples = {"wall_s": [], "cpu_s": [], "search_s": [], "plan_s": []}
     first_run_s = None
     with tempfile.TemporaryDirectory() as out:
