@@ -26,6 +26,9 @@ from drake_quad.resources import bundled_catalog, input_kind, resolve_input
 EXIT_PLANNING_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+# drake_quad.planning.planner.PLANNERS, spelled out: importing the planners (numba, Drake)
+# costs time that `drake-quad worlds` and --help need not pay.
+PLANNER_CHOICES = ("astar", "dijkstra", "gcs")
 
 
 def _finite(text: str) -> float:
@@ -117,10 +120,18 @@ def cmd_plan(args):
         raise _blame_point_flags(error, args) from None
     path = write_json_atomic(pathlib.Path(args.out) / "plan.json", plan_to_dict(result))
     t = result.timings_s
-    print(f"{world.name}: {config.planner} expanded {result.search.nodes_expanded} nodes, "
-          f"path {result.search.length_m:.2f} m, {len(result.pruned_path)} pruned waypoints, "
-          f"{len(result.waypoints) - 1} segments, trajectory {result.trajectory.end_time():.2f} s "
-          f"({result.inserted_waypoints} waypoints inserted), planned in {t['total']:.3f} s")
+    if result.gcs is not None:
+        g = result.gcs
+        print(f"{world.name}: gcs over {g.boxes.count} safe boxes ({g.boxes.covered_fraction:.1%} of "
+              f"the free volume), corridor of {g.solution.corridor_boxes}, {g.solution.solver} "
+              f"{g.solution.solve_time_s:.3f} s; path {g.path_length_m:.2f} m, "
+              f"{len(result.segment_durations)} segments in their boxes, trajectory "
+              f"{result.trajectory.end_time():.2f} s, planned in {t['total']:.3f} s")
+    else:
+        print(f"{world.name}: {config.planner} expanded {result.search.nodes_expanded} nodes, "
+              f"path {result.search.length_m:.2f} m, {len(result.pruned_path)} pruned waypoints, "
+              f"{len(result.waypoints) - 1} segments, trajectory {result.trajectory.end_time():.2f} s "
+              f"({result.inserted_waypoints} waypoints inserted), planned in {t['total']:.3f} s")
     f = result.feasibility
     low, high = f.rotor_thrust_required_N
     print(f"  vehicle {scenario.vehicle.preset or 'from the scenario'}: rotor thrusts {low:.3g} to {high:.3g} N"
@@ -143,6 +154,8 @@ def cmd_fly(args):
     scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
     if args.controller:
         scenario.controller = args.controller
+    if args.planner:
+        scenario.planner.planner = args.planner
     if args.estimate_forces:
         scenario.estimate_forces = True
     if scenario.estimate_forces and scenario.controller != "se3":
@@ -258,10 +271,9 @@ def make_parser():
     p.add_argument("input", metavar="WORLD_OR_SCENARIO",
                    help="a world or scenario file, or a bundled name (see `drake-quad worlds`)")
     _add_common(p)
-    # drake_quad.planning.search.PLANNERS, spelled out: importing search (numba) costs 0.2 s
-    # that `drake-quad worlds` and --help need not pay.
-    p.add_argument("--planner", choices=("astar", "dijkstra"),
-                   help="graph search (default: the scenario's)")
+    p.add_argument("--planner", choices=PLANNER_CHOICES,
+                   help="grid search + minimum snap (astar, dijkstra) or safe boxes + GCS (gcs); "
+                        "default: the scenario's")
     p.add_argument("--resolution", type=_positive, help="grid cell size (m)")
     p.set_defaults(func=cmd_plan)
 
@@ -272,6 +284,7 @@ def make_parser():
     f.add_argument("--duration", type=_positive, help="simulated time (s)")
     f.add_argument("--controller", choices=tuple(CONTROLLERS),
                    help="override the scenario's controller")
+    f.add_argument("--planner", choices=PLANNER_CHOICES, help="override the scenario's planner")
     f.add_argument("--forces", choices=("none", "seed"),
                    help="no external forces, or the study's three pulses")
     f.add_argument("--estimate-forces", action="store_true",

@@ -20,6 +20,12 @@ are scaled by the smallest factor k > 1 that brings every rotor inside (bisectio
 for durations k T is the time-scaled optimum for T: the snap cost scales as k^-7 for every
 candidate alike), so the path, and so its collision check, is unchanged. The plan is then the
 fastest uniformly slowed version of the c_tau optimum that the vehicle can fly.
+
+`planner: gcs` replaces the search, pruning, minimum snap and collision loop by the safe-box
+planner of drake_quad.planning.gcs (Drake's GcsTrajectoryOptimization, then minimum-snap Bezier
+smoothing with every control point inside its box): collision-free by construction, with the
+box of each segment kept in Plan.gcs as its certificate. The grid, the Plan and the feasibility
+scaling are the same.
 """
 
 import math
@@ -34,10 +40,12 @@ from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SA
                                              Feasibility, feasibility_of_coefficients,
                                              time_scale_for_feasibility, time_scaled_coefficients)
 from drake_quad.planning.geometry import check_point_clear_of_bounds
+from drake_quad.planning.gcs import GcsConfig, GcsPlan, plan_in_safe_boxes
 from drake_quad.planning.grid import DEFAULT_MAX_MEMORY_BYTES, OccupancyGrid
 from drake_quad.planning.minsnap import min_snap, piecewise_polynomial_from_coefficients
 from drake_quad.planning.prune import prune_path
-from drake_quad.planning.search import PLANNERS, SearchResult, find_path
+from drake_quad.planning.search import PLANNERS as SEARCH_PLANNERS
+from drake_quad.planning.search import SearchResult, find_path
 from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, TimeAllocationResult, allocate_times
 from drake_quad.planning.trajectory_collision import Collision, find_collisions, first_collision_per_segment
 from drake_quad.planning.world import World
@@ -47,6 +55,8 @@ if TYPE_CHECKING:  # pydrake is imported where the trajectory is built (minsnap)
     from pydrake.trajectories import PiecewisePolynomial
 
 POLYNOMIAL_ORDER = 9
+# Grid searches, then the safe-box planner.
+PLANNERS = SEARCH_PLANNERS + ("gcs",)
 TIME_ALLOCATION_METHODS = ("fast", "seed")
 TIMING_KEYS = ("grid", "search", "prune", "min_snap", "time_allocation", "collision", "feasibility",
                "total")
@@ -62,7 +72,8 @@ class PlanConfig:
     margin_xy: float = 0.25
     # Obstacle inflation on the z faces (m); the seed uses 0.15.
     margin_z: float = 0.15
-    # Graph search: "astar" or "dijkstra".
+    # Planner: "astar" or "dijkstra" (grid search + minimum snap), or "gcs" (safe boxes + graph
+    # of convex sets + Bezier smoothing in the boxes).
     planner: str = "astar"
     # Time penalty c_tau in J = snap cost + c_tau * sum(T_i) (m^2 s^-8); the seed uses 50.
     c_tau: float = 50.0
@@ -85,6 +96,8 @@ class PlanConfig:
     feasibility_scaling: bool = True
     # Spacing of the feasibility samples in trajectory time (s), at most 1 ms by default.
     feasibility_sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S
+    # Settings of planner "gcs": vehicle limits per axis, corridor, solver, smoothing margin.
+    gcs: GcsConfig = field(default_factory=GcsConfig)
 
     def validate(self) -> None:
         """Raises ValueError naming the first field whose value is out of range."""
@@ -127,6 +140,7 @@ class PlanConfig:
         if not isinstance(self.feasibility_scaling, bool):
             raise ValueError(f"PlanConfig.feasibility_scaling must be true or false, got "
                              f"{self.feasibility_scaling!r}")
+        self.gcs.validate()
 
 
 @dataclass
@@ -192,6 +206,9 @@ class Plan:
     feasibility: Feasibility | None = None
     # The start lies exactly on the floor (z = bounds min z): the flight begins with a take-off.
     takeoff_from_floor: bool = False
+    # Planner "gcs": the safe boxes, the GCS solution, the smoothing and the box of each segment;
+    # None for the grid searches.
+    gcs: GcsPlan | None = None
 
 
 def _point(value, which: str, world) -> np.ndarray:
@@ -257,6 +274,8 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
                                     max_memory_bytes=config.max_memory_mb * 2**20)
     t_grid = time.perf_counter()
     timings["grid"] = t_grid - t_begin
+    if config.planner == "gcs":
+        return _plan_gcs(world, start, goal, config, grid, timings, t_begin, vehicle, yaw_rad, takeoff)
     search = find_path(grid, start, goal, planner=config.planner)
     t_search = time.perf_counter()
     timings["search"] = t_search - t_grid
@@ -324,25 +343,9 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
                 f"{len(points) - 1}) enters {hit.obstacle!r} at t = {hit.t_global_s:.3f} s, "
                 f"point {np.round(hit.point_W, 3).tolist()} m")
 
-    durations = solution.durations.copy()
-    coefficients = solution.coefficients.copy()
-    snap_cost = float(solution.snap_cost)
-    feasible = None
-    if vehicle is not None:
-        vehicle.validate()
-        t0 = time.perf_counter()
-        margin, period = config.feasibility_margin, config.feasibility_sample_period_s
-        if config.feasibility_scaling and vehicle.rotor_thrust_min_N is not None \
-                and vehicle.rotor_thrust_max_N is not None:
-            scale, feasible = time_scale_for_feasibility(coefficients, durations, vehicle, yaw_rad,
-                                                         margin=margin, sample_period_s=period)
-        else:
-            scale, feasible = 1.0, feasibility_of_coefficients(coefficients, durations, vehicle, yaw_rad,
-                                                               margin=margin, sample_period_s=period)
-        if scale != 1.0:
-            coefficients, durations = time_scaled_coefficients(coefficients, durations, scale)
-            snap_cost *= scale ** -7  # J_snap(k T) = k^-7 J_snap(T)
-        timings["feasibility"] = time.perf_counter() - t0
+    coefficients, durations, snap_cost, feasible = _fit_vehicle(
+        solution.coefficients.copy(), solution.durations.copy(), float(solution.snap_cost), vehicle,
+        yaw_rad, config, timings)
     trajectory = solution.trajectory if feasible is None or feasible.time_scale == 1.0 else \
         piecewise_polynomial_from_coefficients(coefficients, durations)
     timings["total"] = time.perf_counter() - t_begin
@@ -370,6 +373,86 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
         yaw_rad=float(yaw_rad),
         feasibility=feasible,
         takeoff_from_floor=takeoff,
+    )
+
+
+def _fit_vehicle(coefficients, durations, snap_cost, vehicle, yaw_rad, config, timings):
+    """Checks (and with rotor limits, slows) a trajectory for `vehicle`; the module docstring.
+
+    Returns (coefficients, durations, snap_cost, Feasibility or None).
+    """
+    if vehicle is None:
+        return coefficients, durations, snap_cost, None
+    vehicle.validate()
+    t0 = time.perf_counter()
+    margin, period = config.feasibility_margin, config.feasibility_sample_period_s
+    if config.feasibility_scaling and vehicle.rotor_thrust_min_N is not None \
+            and vehicle.rotor_thrust_max_N is not None:
+        scale, feasible = time_scale_for_feasibility(coefficients, durations, vehicle, yaw_rad,
+                                                     margin=margin, sample_period_s=period)
+    else:
+        scale, feasible = 1.0, feasibility_of_coefficients(coefficients, durations, vehicle, yaw_rad,
+                                                           margin=margin, sample_period_s=period)
+    if scale != 1.0:
+        coefficients, durations = time_scaled_coefficients(coefficients, durations, scale)
+        snap_cost *= scale ** -7  # J_snap(k T) = k^-7 J_snap(T)
+    timings["feasibility"] = time.perf_counter() - t0
+    return coefficients, durations, snap_cost, feasible
+
+
+def _plan_gcs(world, start, goal, config, grid, timings, t_begin, vehicle, yaw_rad, takeoff) -> Plan:
+    """plan() for planner "gcs": safe boxes, GCS, smoothing, the exact collision check."""
+    result = plan_in_safe_boxes(grid, start, goal, config.gcs)
+    timings["search"] = result.timings_s["safe_boxes"] + result.timings_s["gcs"]
+    timings["min_snap"] = result.timings_s["smoothing"]
+    smoothing = result.smoothing
+    t0 = time.perf_counter()
+    collisions = find_collisions(smoothing.coefficients, smoothing.durations_s, grid.inflated_min,
+                                 grid.inflated_max, grid.bounds_min, grid.bounds_max, grid.box_names)
+    timings["collision"] = time.perf_counter() - t0
+    if collisions:
+        hit = collisions[0]
+        raise PlanningError(
+            f"the smoothed GCS trajectory enters {hit.obstacle!r} in segment {hit.segment} at "
+            f"t = {hit.t_global_s:.3f} s although its control points lie in the safe boxes: the "
+            f"boxes are not free (a bug)")
+    coefficients, durations, snap_cost, feasible = _fit_vehicle(
+        smoothing.coefficients, smoothing.durations_s, smoothing.snap_cost, vehicle, yaw_rad, config,
+        timings)
+    junctions = result.solution.junctions_W
+    waypoints = np.vstack([smoothing.control_points_W[:, 0], smoothing.control_points_W[-1:, -1]])
+    search = SearchResult(path=junctions, length_m=result.path_length_m,
+                          nodes_expanded=result.solution.corridor_boxes, planner="gcs",
+                          cells=np.zeros((0, 3), dtype=np.int64))
+    allocation = TimeAllocationResult(
+        durations=durations, cost=float(snap_cost + config.c_tau * durations.sum()),
+        snap_cost=snap_cost, iterations=smoothing.solves, wall_time_s=smoothing.time_s, warning=None,
+        method="gcs_time_scale", evaluations=smoothing.solves)
+    timings["total"] = time.perf_counter() - t_begin
+    return Plan(
+        world=world,
+        start=start,
+        goal=goal,
+        config=config,
+        grid=grid,
+        search=search,
+        pruned_path=junctions,
+        pruned_indices=np.arange(len(junctions)),
+        waypoints=waypoints,
+        trajectory=piecewise_polynomial_from_coefficients(coefficients, durations),
+        segment_durations=durations,
+        snap_cost=snap_cost,
+        total_cost=float(snap_cost + config.c_tau * durations.sum()),
+        inserted_waypoints=0,
+        collision_free=True,
+        coefficients=coefficients,
+        time_allocation=allocation,
+        timings_s=timings,
+        vehicle=vehicle,
+        yaw_rad=float(yaw_rad),
+        feasibility=feasible,
+        takeoff_from_floor=takeoff,
+        gcs=result,
     )
 
 
@@ -420,4 +503,5 @@ def plan_to_dict(plan: Plan) -> dict:
         "yaw_rad": float(plan.yaw_rad),
         "vehicle": None if plan.vehicle is None else vehicle_to_dict(plan.vehicle),
         "feasibility": None if plan.feasibility is None else plan.feasibility.to_dict(),
+        "gcs": None if plan.gcs is None else plan.gcs.to_dict(),
     }
