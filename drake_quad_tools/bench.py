@@ -12,6 +12,7 @@ import numpy as np
 
 from drake_quad.resources import bundled_path
 from drake_quad_tools.bench_control import benchmark_evaluation_cost, benchmark_kernels
+from drake_quad_tools.bench_gcs import benchmark_gcs
 from drake_quad_tools.bench_vehicles import benchmark_feasibility, benchmark_limited_flight
 from drake_quad_tools.bench_planning import (
     benchmark_grid,
@@ -186,6 +187,23 @@ def _rows(quick):
     yield ("feasibility time scaling, seed scene c_tau 5000", f"{feasible['scaling_s'] * 1e3:.1f} ms",
            "<= 50 ms", f"study_limited: {feasible['fast_duration_s']:.2f} s trajectory slowed "
            f"x{feasible['time_scale']:.3f}")
+
+    gcs = benchmark_gcs(repeats=3 if quick else 5)
+    seed_gcs = gcs["seed"]
+    yield ("GCS plan, seed scene (warm)", f"{seed_gcs['plan_s']:.3f} s", "<= 1 s",
+           f"{seed_gcs['boxes']} safe boxes ({seed_gcs['covered_fraction']:.1%} of the free volume), "
+           f"{seed_gcs['solver']} {seed_gcs['gcs_solve_s']:.3f} s, smoothing {seed_gcs['smoothing_s']:.3f} s")
+    yield ("GCS duration vs A* at the same limits", f"{seed_gcs['shorter_fraction']:.0%} shorter",
+           ">= 10%",
+           f"{seed_gcs['duration_s']:.2f} s vs {seed_gcs['astar_duration_s']:.2f} s; flown: "
+           f"{seed_gcs['collision'] or 'no collision'}, max error {seed_gcs['max_tracking_error_m']:.3f} m")
+    city_gcs, forest_gcs = gcs["city"], gcs["forest"]
+    yield ("GCS plan, city.yaml", f"{city_gcs['plan_s']:.2f} s", "<= 5 s",
+           f"{city_gcs['boxes']} boxes, corridor {city_gcs['corridor']}, "
+           f"trajectory {city_gcs['duration_s']:.1f} s")
+    yield (f"GCS plan, generated forest of {forest_gcs['obstacles']}", f"{forest_gcs['plan_s']:.2f} s",
+           "<= 10 s", f"grid {forest_gcs['grid_shape']}, {forest_gcs['boxes']} boxes, corridor "
+           f"{forest_gcs['corridor']}; " + ", ".join(f"{k} {v:.2f} s" for k, v in forest_gcs['timings_s'].items()))
 
     flight = benchmark_flight(bundled_path("seed_case2.yaml"), repeats=1 if quick else 3)
     yield ("seed case 2 flight (SE(3), RK3)", f"{flight['realtime_factor']:.0f}x real time",

@@ -625,7 +625,8 @@ def plan_in_safe_boxes(grid, start, goal, config: GcsConfig) -> GcsPlan:
     start, _ = _check_point(grid, start, "start")
     goal, _ = _check_point(grid, goal, "goal")
     t0 = time.perf_counter()
-    boxes = decompose_free_space(grid)
+    on_floor = start[2] == grid.bounds_min[2]  # a take-off (geometry.check_point_clear_of_bounds)
+    boxes = decompose_free_space(grid, takeoff_point=start if on_floor else None)
     t1 = time.perf_counter()
     if np.array_equal(start, goal):
         # A hover: one segment of one second at the start, in a box that holds it.

@@ -13,10 +13,12 @@ grown on the OccupancyGrid (drake_quad.planning.grid), in two passes over its ce
 
 Boxes then overlap, which leaves the trajectory optimizer room to cut corners (Marcucci, Nobel,
 Tedrake and Boyd, "Fast path planning through large collections of safe boxes", 2024, sec. 2).
-Every box is a union of free cells, so its interior misses every inflated obstacle and it lies in
-the bounds; the union of the boxes is exactly the set of free cells. Two boxes are adjacent (an
-edge of the graph, both directions) when their intersection has positive area: they overlap, or
-touch on a face.
+Every box is a union of free cells, so its interior misses every inflated obstacle. The margins
+stand for the vehicle's size, so the boxes are then clipped to the bounds less the margins (the
+walls, floor and ceiling are kept at the same distance as the obstacles; a start on the floor, a
+take-off, keeps the floor face of its boxes); the union of the boxes is the set of free cells
+inside those limits. Two boxes are adjacent (an edge of the graph, both directions) when their
+intersection has positive area: they overlap, or touch on a face.
 
 Indices are cell units; `lo_W`/`hi_W` are the corners in metres, world frame W.
 """
@@ -35,12 +37,14 @@ from drake_quad.planning.grid import OccupancyGrid
 
 @dataclass(eq=False)
 class SafeBoxes:
-    """Axis-aligned boxes covering the free cells of an OccupancyGrid, and their adjacency."""
+    """Axis-aligned boxes covering the free cells of an OccupancyGrid within the wall limits, and
+    their adjacency."""
 
-    # Box corners in cell indices, (B, 3) int64: box b spans cells lo[b] <= (i, j, k) < hi[b].
+    # Box corners in cell indices, (B, 3) int64: box b grew over cells lo[b] <= (i, j, k) < hi[b]
+    # (before the clip to the wall limits).
     lo_cells: np.ndarray
     hi_cells: np.ndarray
-    # Box corners, (B, 3) m, world frame.
+    # Box corners, (B, 3) m, world frame: the cells' box clipped to the wall limits.
     lo_W: np.ndarray
     hi_W: np.ndarray
     # Undirected edges (E, 2) int64, i < j: boxes whose intersection has positive area.
@@ -146,13 +150,11 @@ def _decompose_kernel(occupied):
                 los[count] = lo
                 his[count] = hi
                 count += 1
-    partition_volume = 0
-    for n in range(count):
-        partition_volume += ((his[n, 0] - los[n, 0]) * (his[n, 1] - los[n, 1])
-                             * (his[n, 2] - los[n, 2]))
+    partition_lo = los[:count].copy()
+    partition_hi = his[:count].copy()
     for n in range(count):
         _grow(occupied, los[n], his[n])
-    return los[:count].copy(), his[:count].copy(), partition_volume
+    return los[:count].copy(), his[:count].copy(), partition_lo, partition_hi
 
 
 @numba.njit(cache=True)
@@ -219,39 +221,66 @@ def _union_volume(lo, hi) -> float:
     return float(total)
 
 
+def wall_limits(grid) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds less the inflation margins (m): the vehicle keeps them from the walls too."""
+    margin = np.array([grid.margin_xy, grid.margin_xy, grid.margin_z], dtype=float)
+    return (np.asarray(grid.bounds_min, dtype=float) + margin,
+            np.asarray(grid.bounds_max, dtype=float) - margin)
+
+
 def free_volume(grid) -> float:
-    """Exact free volume of the inflated world, m^3: bounds less the clipped inflated obstacles."""
-    bounds_min = np.asarray(grid.bounds_min, dtype=float)
-    bounds_max = np.asarray(grid.bounds_max, dtype=float)
-    lo = np.clip(np.asarray(grid.inflated_min, dtype=float).reshape(-1, 3), bounds_min, bounds_max)
-    hi = np.clip(np.asarray(grid.inflated_max, dtype=float).reshape(-1, 3), bounds_min, bounds_max)
-    return float(np.prod(bounds_max - bounds_min)) - _union_volume(lo, hi)
+    """Exact free volume of the inflated world, m^3: the bounds less the margins from the walls
+    (wall_limits), less the inflated obstacles clipped to them."""
+    wall_lo, wall_hi = wall_limits(grid)
+    lo = np.clip(np.asarray(grid.inflated_min, dtype=float).reshape(-1, 3), wall_lo, wall_hi)
+    hi = np.clip(np.asarray(grid.inflated_max, dtype=float).reshape(-1, 3), wall_lo, wall_hi)
+    return float(np.prod(np.maximum(wall_hi - wall_lo, 0.0))) - _union_volume(lo, hi)
 
 
-def decompose_free_space(grid) -> SafeBoxes:
-    """Covers the free cells of `grid` (an OccupancyGrid) with maximal axis-aligned boxes.
+def decompose_free_space(grid, *, takeoff_point=None) -> SafeBoxes:
+    """Covers the free cells of `grid` (an OccupancyGrid) with maximal axis-aligned boxes, clipped
+    to the bounds less the margins (wall_limits).
+
+    Args:
+        grid: the inflated OccupancyGrid.
+        takeoff_point: (3,) m, a start on the floor: the boxes that hold it keep their floor face.
 
     Returns:
         SafeBoxes: corners, adjacency, covered volume and the time taken.
     """
     t0 = time.perf_counter()
     occupied = np.ascontiguousarray(grid.occupied, dtype=np.bool_)
-    lo_cells, hi_cells, partition_cells = _decompose_kernel(occupied)
-    # Drop boxes that grew into an earlier one's copy.
-    _, first = np.unique(np.hstack([lo_cells, hi_cells]), axis=0, return_index=True)
-    first = np.sort(first)
-    lo_cells, hi_cells = lo_cells[first], hi_cells[first]
-    edges = _adjacency_kernel(lo_cells, hi_cells).reshape(-1, 2)
-    elapsed = time.perf_counter() - t0
+    lo_cells, hi_cells, partition_lo, partition_hi = _decompose_kernel(occupied)
     resolution = np.asarray(grid.resolution, dtype=float)
     bounds_min = np.asarray(grid.bounds_min, dtype=float)
+    wall_lo, wall_hi = wall_limits(grid)
+    lo_W = np.maximum(bounds_min + lo_cells * resolution, wall_lo)
+    hi_W = np.minimum(bounds_min + hi_cells * resolution, wall_hi)
+    if takeoff_point is not None:
+        p = np.asarray(takeoff_point, dtype=float).reshape(1, 3)
+        raw_lo, raw_hi = bounds_min + lo_cells * resolution, bounds_min + hi_cells * resolution
+        holds = np.all((raw_lo <= p) & (p <= raw_hi), axis=1)
+        lo_W[holds, 2] = raw_lo[holds, 2]
+    # Drop boxes the clip emptied, and repeats (boxes that grew into an earlier one's copy).
+    keep = np.flatnonzero(np.all(hi_W > lo_W, axis=1))
+    _, first = np.unique(np.hstack([lo_W[keep], hi_W[keep]]), axis=0, return_index=True)
+    keep = keep[np.sort(first)]
+    lo_cells, hi_cells, lo_W, hi_W = lo_cells[keep], hi_cells[keep], lo_W[keep], hi_W[keep]
+    # Corners are grid planes or the wall limits, each computed one way, so touching faces
+    # compare equal exactly.
+    edges = _adjacency_kernel(lo_W, hi_W).reshape(-1, 2)
+    elapsed = time.perf_counter() - t0
+    # The partition's boxes are disjoint: the volume of their union is the sum of theirs.
+    part_lo = np.maximum(bounds_min + partition_lo * resolution, wall_lo)
+    part_hi = np.minimum(bounds_min + partition_hi * resolution, wall_hi)
+    covered = float(np.prod(np.maximum(part_hi - part_lo, 0.0), axis=1).sum())
     return SafeBoxes(
         lo_cells=lo_cells,
         hi_cells=hi_cells,
-        lo_W=bounds_min + lo_cells * resolution,
-        hi_W=bounds_min + hi_cells * resolution,
+        lo_W=lo_W,
+        hi_W=hi_W,
         edges=edges,
-        covered_volume_m3=float(partition_cells * np.prod(resolution)),
+        covered_volume_m3=covered,
         time_s=elapsed,
         grid=grid,
     )

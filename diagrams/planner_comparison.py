@@ -1,0 +1,34 @@
+"""Plans every bundled world and generated forests and cities of growing size (up to 2,000
+obstacles) with both pipelines, A* + minimum snap and safe boxes + GCS, for the same vehicle
+limits; flies each plan; writes docs/planner_comparison.md and docs/planner_comparison.png.
+
+  python diagrams/planner_comparison.py [--out docs] [--quick] [--no-fly]
+"""
+
+import argparse
+import pathlib
+import sys
+
+from drake_quad_tools.planner_comparison import markdown_table, run_comparison, write_report
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=pathlib.Path, default=REPO_ROOT / "docs",
+                        help="folder for planner_comparison.md and .png")
+    parser.add_argument("--quick", action="store_true",
+                        help="the seed scene, one small forest and one small city only")
+    parser.add_argument("--no-fly", action="store_true", help="plan only, do not fly the plans")
+    args = parser.parse_args(argv)
+    rows = run_comparison(quick=args.quick, fly_plans=not args.no_fly,
+                          progress=lambda world_rows: print(markdown_table(world_rows), flush=True))
+    paths = write_report(rows, args.out)
+    print(f"wrote {paths['markdown']} and {paths['plot']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
