@@ -67,7 +67,8 @@ class ComparisonRow:
     snap_cost: float = math.nan
     # Smallest distance of the planned trajectory to a true (uninflated) obstacle or wall (m).
     min_clearance_m: float = math.nan
-    # Flight: largest position error (m), collision (obstacle name or ""), goal reached.
+    # Flight: largest position error after the initial transient (m; the study's initial
+    # perturbation dominates before it), collision (obstacle name or ""), goal reached.
     flown: bool = False
     max_tracking_error_m: float = math.nan
     collision: str = ""
@@ -137,7 +138,8 @@ def compare_world(world, *, resolution: float = 0.1, fly_plans: bool = True,
         scenario.outputs.html = scenario.outputs.plots = False
         flight = fly(scenario, plan=result, world=world)
         row.flown = True
-        row.max_tracking_error_m = float(flight.metrics.max_position_error_m)
+        after = flight.metrics.max_position_error_after_transient_m
+        row.max_tracking_error_m = math.nan if after is None else float(after)
         row.collision = "" if flight.collision is None else str(flight.collision.obstacle)
         row.reached_goal = bool(flight.metrics.reached_goal)
     return rows
@@ -175,7 +177,7 @@ def _cell(value, digits):
 def markdown_table(rows) -> str:
     """The rows as a Markdown table."""
     lines = ["| world | obstacles | pipeline | plan time (s) | duration (s) | path length (m) | "
-             "snap cost (m²/s⁷) | min clearance (m) | max tracking error (m) | collision | goal |",
+             "snap cost (m²/s⁷) | min clearance (m) | max tracking error after 5 s (m) | collision | goal |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|---|---|"]
     for row in rows:
         if not row.success:
@@ -265,7 +267,8 @@ def report_markdown(rows) -> str:
         "trajectory (duration set by c_tau = 50) is retimed uniformly to the smallest duration whose",
         "sampled speed and acceleration stay within them. Plan times are one plan() call in a warm",
         "process, measured on a shared machine: compare them with each other, not across runs.",
-        "Each plan is flown by the SE(3) controller with the study's initial perturbation;",
+        "Each plan is flown by the SE(3) controller with the study's initial perturbation; the",
+        "tracking error is the largest position error after the 5 s transient it causes;",
         "min clearance is the planned trajectory's distance to the true (uninflated) obstacles and walls.",
         "",
         markdown_table(rows),

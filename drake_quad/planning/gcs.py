@@ -47,7 +47,7 @@ CLIP_TOLERANCE_M = 1e-6
 # Solves of the final program, each a step of SCALE_TOLERANCE slower, before giving up.
 FINAL_SOLVE_ATTEMPTS = 3
 # Bisection on the time-scale factor stops at this relative width.
-SCALE_TOLERANCE = 0.01
+SCALE_TOLERANCE = 0.02
 # A segment of the smoothed curve gets at least this share of the mean GCS segment duration:
 # GCS may spend almost no time in a box it only crosses at a corner.
 MIN_DURATION_SHARE = 0.25
@@ -444,9 +444,9 @@ def _smooth_at_shortest_scale(lo_W, hi_W, start, goal, durations, config):
     box_hi[:4] = box_hi[-4:] = np.inf
     solver = ClarabelSolver()
     solves = 0
-
-    def solve_axis(axis, scale):
-        nonlocal solves
+    # One program per axis, built once; the bisection only moves the derivative bounds.
+    programs = []
+    for axis in range(3):
         prog = MathematicalProgram()
         x = prog.NewContinuousVariables(size, "p")
         prog.AddQuadraticCost(hessian, np.zeros(size), x, is_convex=True)
@@ -454,11 +454,20 @@ def _smooth_at_shortest_scale(lo_W, hi_W, start, goal, durations, config):
         rhs[:4] = start[axis]
         rhs[4:8] = goal[axis]
         prog.AddLinearEqualityConstraint(equality, rhs, x)
+        velocity = prog.AddLinearConstraint(velocity_rows, -np.ones(len(velocity_rows)),
+                                            np.ones(len(velocity_rows)), x)
+        acceleration = prog.AddLinearConstraint(acceleration_rows, -np.ones(len(acceleration_rows)),
+                                                np.ones(len(acceleration_rows)), x)
+        prog.AddBoundingBoxConstraint(box_lo[:, axis], box_hi[:, axis], x)
+        programs.append((prog, x, velocity.evaluator(), acceleration.evaluator()))
+
+    def solve_axis(axis, scale):
+        nonlocal solves
+        prog, x, velocity, acceleration = programs[axis]
         v_bound = config.max_speed_m_s * scale * velocity_scale / _N
         a_bound = config.max_acceleration_m_s2 * scale ** 2 * acceleration_scale / (_N * (_N - 1))
-        prog.AddLinearConstraint(velocity_rows, -v_bound, v_bound, x)
-        prog.AddLinearConstraint(acceleration_rows, -a_bound, a_bound, x)
-        prog.AddBoundingBoxConstraint(box_lo[:, axis], box_hi[:, axis], x)
+        velocity.set_bounds(-v_bound, v_bound)
+        acceleration.set_bounds(-a_bound, a_bound)
         result = solver.Solve(prog)
         solves += 1
         return result, x
