@@ -63,7 +63,10 @@ class GcsConfig:
     max_acceleration_m_s2: float = 2.0
     # Weight of the path-length cost against the time cost in GCS (s/m).
     path_length_weight: float = 1.0
-    # Order of GCS's Bezier curves (>= 1); continuity of the path up to order - 1 (at most 2).
+    # Order of GCS's Bezier curves (>= 1); path continuity up to order - 1 (at most 2) is added.
+    # 1 (straight pieces) by default: the smoothing stage gives C^3 whatever GCS returns, and
+    # order 3 with C^2 path continuity took 34 s on city.yaml against 0.5 s, for smoothed
+    # durations within 2% on the seed scene and the forest.
     bezier_order: int = 1
     # Boxes in the GCS corridor, at most (count, >= 1).
     max_regions: int = 30
