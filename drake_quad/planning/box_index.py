@@ -73,6 +73,17 @@ class BoxIndex:
     def __len__(self) -> int:
         return len(self.lo)
 
+    @property
+    def bucket_starts(self) -> np.ndarray:
+        """CSR offsets (buckets + 1,): bucket b lists bucket_items[bucket_starts[b]:bucket_starts[b + 1]];
+        bucket (i, j, k) is b = (i * dims[1] + j) * dims[2] + k."""
+        return self._starts
+
+    @property
+    def bucket_items(self) -> np.ndarray:
+        """CSR box indices of every bucket, in bucket order (see bucket_starts)."""
+        return self._items
+
     def _bucket_range(self, lo, hi):
         """Per query, the first and last bucket (i, j, k) overlapped, clipped to the grid."""
         with np.errstate(invalid="ignore", over="ignore"):

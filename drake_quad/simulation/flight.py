@@ -27,6 +27,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
@@ -167,8 +168,9 @@ class CollisionMonitor:
     the chord enters its open interior (exact slab test, Kay and Kajiya 1986), the floor when
     z <= the bounds' lowest z, the bounds when the position leaves them (the bounds are convex,
     so the end points decide). The reported time is the end of that step (its length is at most
-    `simulator_config.max_step_size`), the position the chord's entry point. Plain float arithmetic,
-    with a bounding-box rejection first: this runs thousands of times per flight.
+    `simulator_config.max_step_size`), the position the chord's entry point. The test is a numba
+    function over the BoxIndex buckets the chord touches: it runs after every step, thousands
+    of times per flight.
     """
 
     def __init__(self, *, world, plant, root_context):
@@ -179,11 +181,10 @@ class CollisionMonitor:
         self.collision = None
 
     def __call__(self, root_context):
-        state = self._state
-        p1 = (state.GetAtIndex(0), state.GetAtIndex(1), state.GetAtIndex(2))
-        p0 = self._previous if self._previous is not None else p1
-        self._previous = p1
-        found = self._checker.hit(p0, p1)
+        p1 = self._state.get_value()[0:3]
+        if self._previous is None:
+            self._previous = p1.copy()
+        found = self._checker.hit_and_advance(self._previous, p1)
         if found is None:
             return EventStatus.Succeeded()
         obstacle, point = found
@@ -193,48 +194,58 @@ class CollisionMonitor:
             self._plant, f"collision with {obstacle} at t = {root_context.get_time():.3f} s")
 
 
+# What _first_chord_hit found, when it is not the index of a box.
+_NO_HIT = -1
+_FLOOR = -2
+_BOUNDS = -3
+
+
 class ChordChecker:
     """What a straight chord of the flown path hits: true boxes, the floor, the bounds."""
 
     def __init__(self, world):
         lo, hi = world.box_arrays()
-        self._boxes = [(tuple(map(float, a)), tuple(map(float, b)), box.name)
-                       for a, b, box in zip(lo, hi, world.blocks)]
+        self._names = [box.name for box in world.blocks]
         # Only the boxes in the buckets the chord touches are tested (drake_quad.planning.box_index).
-        self._index = BoxIndex(lo, hi)
-        self._bounds_min = tuple(map(float, world.bounds_min))
-        self._bounds_max = tuple(map(float, world.bounds_max))
+        index = BoxIndex(lo, hi)
+        self._arrays = (index.lo, index.hi, np.asarray(index.origin, dtype=float),
+                        np.asarray(index.dims, dtype=np.int64), float(index.bucket_size_m),
+                        np.asarray(index.bucket_starts, dtype=np.int64),
+                        np.asarray(index.bucket_items, dtype=np.int64),
+                        np.asarray(index.large, dtype=np.int64),
+                        np.asarray(world.bounds_min, dtype=float), np.asarray(world.bounds_max, dtype=float))
+        self._t = np.zeros(1)
 
     def hit(self, p0, p1):
-        """Returns (name, entry point) of what the chord p0 -> p1 hits first, or None.
+        """Returns (name, entry point) of what the chord p0 -> p1 (m, W) hits first, or None.
 
         Resting on the floor (z at the floor and not descending) is a take-off, not a hit.
         """
-        (x0, y0, z0), (x1, y1, z1) = self._bounds_min, self._bounds_max
-        x, y, z = p1
-        if z < z0 or (z == z0 and z < p0[2]):
-            return "floor", p1
-        if not (x0 <= x <= x1 and y0 <= y <= y1 and z <= z1):
-            return "bounds", p1
-        first = None
-        boxes = self._boxes
-        for n in self._index.candidates_of_chord(p0, p1):
-            lo, hi, name = boxes[n]
-            t = _chord_entry(p0, p1, lo, hi)
-            if t is not None and (first is None or t < first[0]):
-                first = (t, name)
-        if first is None:
+        return self.hit_and_advance(np.array(p0, dtype=float), np.asarray(p1, dtype=float))
+
+    def hit_and_advance(self, p0, p1):
+        """hit(p0, p1), then p0[0:3] = p1[0:3] (p0: a float array (3,) the caller keeps)."""
+        start = (float(p0[0]), float(p0[1]), float(p0[2]))
+        what = _first_chord_hit(p0, p1, *self._arrays, self._t)
+        if what == _NO_HIT:
             return None
-        t = first[0]
-        return first[1], tuple(a + t * (b - a) for a, b in zip(p0, p1))
+        end = (float(p1[0]), float(p1[1]), float(p1[2]))
+        if what == _FLOOR:
+            return "floor", end
+        if what == _BOUNDS:
+            return "bounds", end
+        t = float(self._t[0])
+        return self._names[what], tuple(a + t * (b - a) for a, b in zip(start, end))
 
 
-def _chord_entry(p0, p1, lo, hi):
-    """Fraction t in [0, 1] where the segment p0 -> p1 enters the open box (lo, hi), or None."""
+@numba.njit(cache=True)
+def _chord_entry_fraction(p0, p1, lo, hi, box):
+    """_chord_entry for box `box` of (lo, hi); -1.0 when the chord misses it."""
     t_enter, t_exit = 0.0, 1.0
-    for a, b, low, high in zip(p0, p1, lo, hi):
+    for axis in range(3):
+        a, b, low, high = p0[axis], p1[axis], lo[box, axis], hi[box, axis]
         if (a <= low and b <= low) or (a >= high and b >= high):
-            return None  # both ends beyond one face: the common case, rejected at once
+            return -1.0  # both ends beyond one face: the common case, rejected at once
         d = b - a
         if d == 0.0:
             continue  # parallel to this slab and strictly inside it
@@ -244,8 +255,56 @@ def _chord_entry(p0, p1, lo, hi):
         t_enter = max(t_enter, t_low)
         t_exit = min(t_exit, t_high)
         if t_enter >= t_exit:
-            return None
+            return -1.0
     return t_enter
+
+
+@numba.njit(cache=True)
+def _first_chord_hit(p0, p1, lo, hi, origin, dims, bucket_size_m, starts, items, large, bounds_min,
+                     bounds_max, t_out):
+    """What the chord p0 -> p1 hits first (ChordChecker.hit): _FLOOR, _BOUNDS, the index of the
+    box whose open interior it enters first (the lower index on a tie; t_out[0] = the entry
+    fraction in [0, 1]) or _NO_HIT. The candidates are the large boxes and those listed in the
+    buckets the chord's bounding box overlaps (BoxIndex). Then p0[0:3] = p1[0:3]."""
+    start = (p0[0], p0[1], p0[2])
+    end = (p1[0], p1[1], p1[2])
+    p0[0], p0[1], p0[2] = end
+    x, y, z = end
+    if z < bounds_min[2] or (z == bounds_min[2] and z < start[2]):
+        return _FLOOR
+    if not (bounds_min[0] <= x <= bounds_max[0] and bounds_min[1] <= y <= bounds_max[1] and z <= bounds_max[2]):
+        return _BOUNDS
+    first, first_t = _NO_HIT, 2.0
+    for box in large:
+        t = _chord_entry_fraction(start, end, lo, hi, box)
+        if t >= 0.0 and (t < first_t or (t == first_t and box < first)):
+            first, first_t = box, t
+    if lo.shape[0] > 0:
+        first_bucket = np.empty(3, dtype=np.int64)
+        last_bucket = np.empty(3, dtype=np.int64)
+        for axis in range(3):
+            a, b = min(start[axis], end[axis]), max(start[axis], end[axis])
+            n = dims[axis]
+            first_bucket[axis] = min(max(math.floor((a - origin[axis]) / bucket_size_m), 0), n - 1)
+            last_bucket[axis] = min(max(math.floor((b - origin[axis]) / bucket_size_m), 0), n - 1)
+        for i in range(first_bucket[0], last_bucket[0] + 1):
+            for j in range(first_bucket[1], last_bucket[1] + 1):
+                for k in range(first_bucket[2], last_bucket[2] + 1):
+                    bucket = (i * dims[1] + j) * dims[2] + k
+                    for entry in range(starts[bucket], starts[bucket + 1]):
+                        box = items[entry]
+                        t = _chord_entry_fraction(start, end, lo, hi, box)
+                        if t >= 0.0 and (t < first_t or (t == first_t and box < first)):
+                            first, first_t = box, t
+    t_out[0] = first_t
+    return first
+
+
+def _chord_entry(p0, p1, lo, hi):
+    """Fraction t in [0, 1] where the segment p0 -> p1 enters the open box (lo, hi), or None."""
+    t = _chord_entry_fraction(tuple(map(float, p0)), tuple(map(float, p1)),
+                              np.array([lo], dtype=float), np.array([hi], dtype=float), 0)
+    return None if t < 0.0 else t
 
 
 def _make_simulator(flight: FlightDiagram, scenario, x0):
