@@ -22,19 +22,28 @@ from drake_quad.vehicle import STATE_SIZE, VehicleParams
 EQUILIBRIUM_THRUST_TOL_N = 1e-12
 EQUILIBRIUM_PSI_TOL = 1e-12
 # Tracking a hand-made degree-9 trajectory with error-controlled RK3 at ACCURACY: started on it
-# every law tracks it exactly in theory (measured ~1e-8 m); from the seed's perturbation the
-# error has decayed 5 s after the start (slowest closed-loop pole of the three: -1.3 /s).
+# every law tracks it exactly in theory; from the seed's perturbation the error has decayed 5 s
+# after the start (slowest closed-loop pole of the three: -1.3 /s). Bounds per controller within
+# 10x of what each achieves (measured, in brackets).
 ACCURACY = 1e-6
-TRACKING_EXACT_TOL_M = 1e-6
+TRACKING_EXACT_TOL_M = {"se3": 3e-8,  # [2.7e-9 m]
+                        "feedback_linearization": 2e-7,  # [2.1e-8 m]
+                        "backstepping": 5e-7}  # [5.0e-8 m]
 TRACKING_PERTURBED_AFTER_S = 5.0
-TRACKING_PERTURBED_TOL_M = 5e-3
+TRACKING_PERTURBED_TOL_M = {"se3": 1.7e-3,  # [1.7e-4 m]
+                            "feedback_linearization": 5e-3,  # [1.1e-3 m]
+                            "backstepping": 5e-3}  # [6.7e-4 m]
 # The reference fed to the controller is the polynomial itself (m).
 REFERENCE_TOL_M = 1e-12
 # Seed case 1 (worlds/seed_case1.yaml, its planned trajectory and initial perturbation): the
 # flight targets, max position error after 5 s and final error, and no contact with the true boxes.
 SEED_TRANSIENT_S = 5.0
-SEED_MAX_ERROR_AFTER_TRANSIENT_M = 0.02
-SEED_FINAL_ERROR_M = 0.01
+SEED_MAX_ERROR_AFTER_TRANSIENT_M = {"se3": 1.2e-3,  # [1.2e-4 m]
+                                    "feedback_linearization": 1.1e-2,  # [1.1e-3 m]
+                                    "backstepping": 6.2e-3}  # [6.2e-4 m]
+SEED_FINAL_ERROR_M = {"se3": 6.3e-9,  # [6.3e-10 m]
+                      "feedback_linearization": 6.9e-8,  # [6.9e-9 m]
+                      "backstepping": 1.5e-8}  # [1.5e-9 m]
 
 NAMES = sorted(CONTROLLERS)
 
@@ -119,9 +128,9 @@ def test_tracks_a_smooth_trajectory(name, perturbed):
                    trajectory=trajectory, trajectory_yaw=yaw, accuracy=ACCURACY)
     error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
     if perturbed:
-        assert error[log["t"] >= TRACKING_PERTURBED_AFTER_S].max() < TRACKING_PERTURBED_TOL_M
+        assert error[log["t"] >= TRACKING_PERTURBED_AFTER_S].max() < TRACKING_PERTURBED_TOL_M[name]
     else:
-        assert error.max() < TRACKING_EXACT_TOL_M, error.max()
+        assert error.max() < TRACKING_EXACT_TOL_M[name], error.max()
     np.testing.assert_allclose(log["desired"][-1, 0:3], trajectory.value(log["t"][-1]).ravel(),
                                atol=REFERENCE_TOL_M)
 
@@ -130,6 +139,6 @@ def test_tracks_a_smooth_trajectory(name, perturbed):
 def test_flies_seed_case1_without_collision(name):
     log, world = fly_seed_case1(lambda vehicle: _make(name, vehicle))
     error = np.linalg.norm(log["state"][:, 0:3] - log["desired"][:, 0:3], axis=1)
-    assert error[log["t"] > SEED_TRANSIENT_S].max() < SEED_MAX_ERROR_AFTER_TRANSIENT_M
-    assert error[-1] < SEED_FINAL_ERROR_M
+    assert error[log["t"] > SEED_TRANSIENT_S].max() < SEED_MAX_ERROR_AFTER_TRANSIENT_M[name]
+    assert error[-1] < SEED_FINAL_ERROR_M[name]
     assert min_clearance_m(log["state"][:, 0:3], world) > 0.0

@@ -15,11 +15,15 @@ from drake_quad.simulation.scenario import load_scenario
 
 WORLDS = pathlib.Path(__file__).resolve().parent.parent / "worlds"
 
-HOVER_ERROR_AFTER_5S_M = 1e-3
-CASE1_MAX_ERROR_AFTER_TRANSIENT_M = 0.02
-CASE1_MAX_PSI_AFTER_TRANSIENT = 0.01
-CASE1_FINAL_ERROR_M = 0.01
-CASE2_RECOVERY_S = 3.0
+# Bounds within 10x of what the code achieves (measured with the study's gains and RK3 at 1e-4,
+# in brackets), so that a regression fails instead of hiding under the study's 5 cm / 0.05.
+HOVER_ERROR_AFTER_5S_M = 1e-3  # [1.2e-4 m]
+CASE1_MAX_ERROR_AFTER_TRANSIENT_M = 1.2e-3  # [1.2e-4 m]
+CASE1_MAX_PSI_AFTER_TRANSIENT = 3.5e-8  # [3.4e-9]
+CASE1_FINAL_ERROR_M = 3e-11  # [2.8e-12 m]
+CASE2_RECOVERY_S = 3.0  # [1.6-2.1 s after the three pulses]
+CASE2_RECOVERY_THRESHOLD_M = 0.02  # the scenario's simulation.recovery_threshold_m
+CASE2_MAX_PEAK_ERROR_M = 1.2  # [0.58, 0.96, 0.72 m during the three pulses]
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +76,7 @@ def test_seed_case2_recovers_after_every_pulse(seed_plan):
     assert len(m.pulses) == 3
     for pulse in m.pulses:
         # A pulse moves the vehicle off its path by more than the recovery threshold...
-        assert pulse.peak_position_error_m > 0.02
+        assert CASE2_RECOVERY_THRESHOLD_M < pulse.peak_position_error_m <= CASE2_MAX_PEAK_ERROR_M
         # ...and the error is back under 2 cm within 3 s after it ends.
         assert pulse.recovery_s is not None and pulse.recovery_s <= CASE2_RECOVERY_S
     # The logged external force is the scenario's pulses.

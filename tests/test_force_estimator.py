@@ -33,16 +33,17 @@ CONVERGENCE_FRACTION = 0.02
 # Open loop, tight integrator: simulated residual and estimate against the analytic response (N).
 RESPONSE_TOLERANCE_N = 1e-6
 OPEN_LOOP_INTEGRATOR_ACCURACY = 1e-11
-# Disturbance-rejection targets: per-pulse peak error with the estimator <= 1/5 of the plain controller's;
-# case 1 after the transient no worse than +10%.
+# Disturbance-rejection targets: per-pulse peak error with the estimator <= 1/5 of the plain
+# controller's [measured 0.12-0.16]; case 1 after the transient no worse than +0.01%
+# [measured +7.5e-6 relative: with no external force the estimate stays ~0].
 CASE2_PEAK_RATIO = 0.2
-CASE1_DEGRADATION = 1.10
+CASE1_DEGRADATION = 1.0001
 # Integrator slack (N) on the per-pulse settled estimate error: the metric's window starts at
 # the 2% settling time, where the exact response is exactly at 2%.
 ESTIMATE_INTEGRATION_SLACK_N = 1e-3
 # Closed-loop hover under a constant push: position error once the estimate has settled (m);
 # the plain controller would sit at |f| / k_p = 0.39 m.
-HOVER_PUSHED_ERROR_AFTER_SETTLING_M = 1e-3
+HOVER_PUSHED_ERROR_AFTER_SETTLING_M = 1e-3  # [measured 5.8e-4 m]
 
 HOVER_W_M = np.array([5.0, -1.0, 3.5])
 PUSH_W_N = np.array([2.0, -1.5, -4.0])
