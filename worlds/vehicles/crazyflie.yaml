@@ -12,8 +12,8 @@ rotor_thrust_min_N: 0.0                   # rotor speed >= 0 rad/s
 rotor_thrust_max_N: 0.14375               # k_f w_max^2 = 2.3e-8 N/(rad/s)^2 x (2500 rad/s)^2
 layout: "x"
 motor_time_constant_s: 0.072              # RotorPy crazyflie tau_m (Forster 2015)
-tuning:
-  position_natural_frequency_rad_s: 2.0
+tuning:                                   # drake_quad.control.tuning; chosen for the 72 ms motor lag:
+  position_natural_frequency_rad_s: 4.0   # tracks the bundled worlds' plans within 5 cm
   position_damping: 0.8
-  attitude_natural_frequency_rad_s: 6.0   # below 1 / (2 tau) = 6.9 rad/s of the slow motors
-  attitude_damping: 1.0
+  attitude_natural_frequency_rad_s: 12.0  # with the lag, roots of tau s^3 + s^2 + 2 zeta w s + w^2:
+  attitude_damping: 1.0                   # -7.0 and -3.4 +- 16.5j rad/s (stable; 2 zeta w > tau w^2)
