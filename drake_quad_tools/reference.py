@@ -19,7 +19,7 @@ from drake_quad.planning.minsnap import (
     _validate,
     segment_snap_costs,
 )
-from drake_quad.planning.search import grid_distance_weights, neighbour_offsets
+from drake_quad.planning.search import grid_distance, neighbour_offsets
 
 
 def reference_astar_python(grid, start_idx, goal_idx):
@@ -43,12 +43,11 @@ def reference_astar_python(grid, start_idx, goal_idx):
     start = tuple(int(value) for value in start_idx)
     goal = tuple(int(value) for value in goal_idx)
 
-    weights = grid_distance_weights(resolution).tolist()
+    # Free-grid 26-connected distance from every cell to the goal, the same heuristic as find_path.
+    distance_to_goal = grid_distance(np.indices((nx, ny, nz)).reshape(3, -1).T, goal, resolution).tolist()
 
     def heuristic(cell):
-        # Free-grid 26-connected distance to the goal (see grid_distance_weights).
-        counts = [abs(a - b) for a, b in zip(cell, goal)]
-        return max(sum(w * n for w, n in zip(row, counts)) for row in weights)
+        return distance_to_goal[(cell[0] * ny + cell[1]) * nz + cell[2]]
 
     g = {start: 0.0}
     parent = {start: None}
