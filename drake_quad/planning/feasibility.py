@@ -48,6 +48,9 @@ DEFAULT_MARGIN_FRACTION = 0.2
 # Tightness of the time scaling: the scaled trajectory's closest approach to its allowed band
 # is within this fraction of the band's width (so the limiting thrust is within ~1% of its limit).
 SCALE_TOLERANCE = 0.005
+# The bisection samples SEARCH_SAMPLE_FACTOR times coarser than the final check (which then
+# adds SCALE_TOLERANCE steps if a peak fell between the search's samples): 4x less work.
+SEARCH_SAMPLE_FACTOR = 4
 # Below this collective specific thrust |a + g z_W| (m/s^2) the attitude is undefined (free fall).
 _MIN_SPECIFIC_THRUST_M_S2 = 1e-9
 
@@ -210,7 +213,7 @@ def _flat_kernel(derivative_coefficients, breaks, count, scale, m, g, inertia, i
             for order in range(3):
                 c = derivative_coefficients[order, segment, axis]
                 value = 0.0
-                for i in range(n - 1, -1, -1):  # Horner's rule
+                for i in range(n - 3 - order, -1, -1):  # Horner's rule over the nonzero terms
                     value = value * tau + c[i]
                 d[order, axis] = value
         ax, ay, az = d[0, 0] / s2, d[0, 1] / s2, d[0, 2] / s2 + g
@@ -398,9 +401,9 @@ def time_scale_for_feasibility(coefficients, durations, vehicle: VehicleParams, 
 
     Bisection on k between 1 (the given trajectory) and a k found by doubling; it stops when
     the band's slack lies in [0, SCALE_TOLERANCE] of its width, so an active limit is met
-    within that fraction. The search samples the derivatives once, sample_period_s apart in
-    the original time (k times that in the scaled time); its result is then checked at
-    sample_period_s in the scaled time, and slowed by SCALE_TOLERANCE more until that passes.
+    within that fraction. The search samples SEARCH_SAMPLE_FACTOR x sample_period_s apart in
+    the original time; its result is then checked at sample_period_s in the scaled time, and
+    slowed by SCALE_TOLERANCE more until that passes.
 
     Returns:
         (k, Feasibility of the scaled trajectory checked at sample_period_s).
@@ -417,7 +420,8 @@ def time_scale_for_feasibility(coefficients, durations, vehicle: VehicleParams, 
         raise InputError(f"the hover thrust {hover:.4g} N per rotor lies outside the rotor limits "
                          f"[{lo:.4g}, {hi:.4g}] N")
     def slack(scale):
-        return _band_slack(coefficients, durations, scale, vehicle, yaw_rad, lo, hi, sample_period_s)
+        return _band_slack(coefficients, durations, scale, vehicle, yaw_rad, lo, hi,
+                           SEARCH_SAMPLE_FACTOR * sample_period_s)
 
     if slack(1.0) >= 0.0:
         result = feasibility_of_coefficients(coefficients, durations, vehicle, yaw_rad, margin=margin,
