@@ -86,12 +86,18 @@ def input_kind(path) -> str:
     path = pathlib.Path(path)
     if path.suffix.lower() not in (".yaml", ".yml"):
         return "world"
-    import yaml
+    from drake_quad.yaml_io import top_level_keys
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        text = path.read_bytes().decode("utf-8-sig")
+    except (OSError, UnicodeDecodeError):
         return "world"
-    return "scenario" if isinstance(data, dict) and "world" in data else "world"
+    # The first deciding top-level key: only the first few events of a large world are parsed.
+    for key in top_level_keys(text):
+        if key == "world":
+            return "scenario"
+        if key in ("bounds", "blocks"):
+            return "world"
+    return "world"
 
 
 @dataclass

@@ -201,6 +201,35 @@ def parse_yaml(text: str, source, error_type):
     return root
 
 
+def top_level_keys(text: str):
+    """Yields the scalar keys of a YAML document's top-level mapping, parsing only as far as
+    the caller reads (so a decision on the first key costs nothing on a large file). Stops
+    quietly at a syntax error or when the document is not a mapping."""
+    depth = 0
+    position = 0  # nodes seen directly inside the top-level mapping: keys at even positions
+    try:
+        for event in yaml.parse(text, Loader=yaml.CSafeLoader):
+            kind = type(event)
+            if kind is yaml.MappingStartEvent or kind is yaml.SequenceStartEvent:
+                if depth == 0 and kind is not yaml.MappingStartEvent:
+                    return
+                position += depth == 1
+                depth += 1
+            elif kind is yaml.MappingEndEvent or kind is yaml.SequenceEndEvent:
+                depth -= 1
+                if depth == 0:
+                    return
+            elif kind is yaml.ScalarEvent or kind is yaml.AliasEvent:
+                if depth == 0:
+                    return
+                if depth == 1:
+                    if position % 2 == 0 and kind is yaml.ScalarEvent:
+                        yield event.value
+                    position += 1
+    except yaml.YAMLError:
+        return
+
+
 def _place(stack, value, size, event, fail):
     """Adds a finished value to the innermost open container (as a key or value of a mapping)."""
     if not stack:
@@ -286,12 +315,13 @@ def parse_json(text: str, source, error_type):
     except json.JSONDecodeError as e:
         raise error_type(f"{source}: line {e.lineno}, column {e.colno}: JSON syntax error: "
                          f"{e.msg}") from None
-    except RecursionError:
-        data = None
-    if data is None or _depth_exceeds(data, MAX_NESTING):
-        if data is not None or _depth_exceeds_text(text, MAX_NESTING):
-            raise error_type(f"{source}: nested too deeply (more than {MAX_NESTING} levels of "
-                             "objects and arrays)")
+    except RecursionError:  # the C decoder's own depth guard, far past MAX_NESTING
+        too_deep = True
+    else:
+        too_deep = _depth_exceeds(data, MAX_NESTING)
+    if too_deep:
+        raise error_type(f"{source}: nested too deeply (more than {MAX_NESTING} levels of "
+                         "objects and arrays)")
     return data
 
 
@@ -305,20 +335,6 @@ def _depth_exceeds(data, limit) -> bool:
                 return True
             pending.extend((item, depth + 1) for item in (value.values() if isinstance(value, dict)
                                                           else value))
-    return False
-
-
-def _depth_exceeds_text(text, limit) -> bool:
-    """True iff the JSON text opens more than `limit` brackets at once (strings skipped)."""
-    depth = 0
-    for token in re.finditer(r'"(?:[^"\\]|\\.)*"|[{}\[\]]', text):
-        piece = token.group()
-        if piece in "{[":
-            depth += 1
-            if depth > limit:
-                return True
-        elif piece in "}]":
-            depth -= 1
     return False
 
 

@@ -16,7 +16,6 @@ traceback.
 
 import argparse
 import math
-import pathlib
 import sys
 
 from drake_quad.errors import InputError, PlanningError, PointError, ScenarioError
@@ -48,6 +47,29 @@ def _positive(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
     return value
+
+
+# Units of --max-memory (powers of 1024); a bare number is MiB.
+_MEMORY_UNITS = {"K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+# A flight longer than either needs --allow-long-flight: 24 h of simulated time, or this many
+# times the planned trajectory (but at least LONG_FLIGHT_FLOOR_S).
+LONG_FLIGHT_S = 24 * 3600.0
+LONG_FLIGHT_TRAJECTORY_FACTOR = 100.0
+LONG_FLIGHT_FLOOR_S = 60.0
+
+
+def _memory_size(text: str) -> float:
+    """argparse type: a memory size such as 4G, 512M or 1.5GiB (powers of 1024) -> MiB."""
+    raw = text.strip().upper().removesuffix("IB").removesuffix("B")
+    unit = _MEMORY_UNITS.get(raw[-1:]) if raw else None
+    number = raw[:-1] if unit else raw
+    try:
+        value = float(number) * (unit or 2**20)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a size such as 4G or 512M, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
+    return value / 2**20
 
 
 def load_input(name_or_path, *, start=None, goal=None):
@@ -88,7 +110,12 @@ def _add_common(parser):
                         help="start position (m); default: the world's or scenario's")
     parser.add_argument("--goal", nargs=3, type=_finite, metavar=("X", "Y", "Z"),
                         help="goal position (m); default: the world's or scenario's")
-    parser.add_argument("--out", default="out", help="output folder (default: out/)")
+    parser.add_argument("--out", default="out",
+                        help="output folder (default: out/); locked while a run writes into it")
+    parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
+                        help="memory the grid and the search may take, e.g. 4G or 512M "
+                             "(default: planner.max_memory_mb, 2G)")
+    parser.add_argument("--resolution", type=_positive, help="grid cell size (m)")
     parser.add_argument("--vehicle", metavar="NAME_OR_FILE",
                         help="vehicle preset (study, study_limited, hummingbird, crazyflie) or a "
                              "YAML file of vehicle parameters; its gains replace the scenario's")
@@ -101,24 +128,34 @@ def _apply_vehicle(scenario, args):
     return with_vehicle(scenario, args.vehicle)
 
 
+def _planner_settings(scenario, args):
+    """The scenario's PlanConfig with the command line's --planner, --resolution and
+    --max-memory applied (each already validated by its argparse type)."""
+    config = scenario.planner
+    if args.planner is not None:
+        config.planner = args.planner
+    if args.resolution is not None:
+        config.resolution = args.resolution
+    if args.max_memory is not None:
+        config.max_memory_mb = args.max_memory
+    return config
+
+
 def cmd_plan(args):
-    from drake_quad.outputs.files import write_json_atomic
+    from drake_quad.outputs.files import OutputFolder
     from drake_quad.planning.planner import plan, plan_to_dict
     from drake_quad.planning.world import load_world
 
-    scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
-    config = scenario.planner
-    if args.planner:
-        config.planner = args.planner
-    if args.resolution:
-        config.resolution = args.resolution
-    world = load_world(scenario.world)
-    try:
-        result = plan(world, start=scenario.start, goal=scenario.goal, config=config,
-                      vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
-    except PointError as error:
-        raise _blame_point_flags(error, args) from None
-    path = write_json_atomic(pathlib.Path(args.out) / "plan.json", plan_to_dict(result))
+    with OutputFolder(args.out) as folder:  # checked and locked before any work
+        scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
+        config = _planner_settings(scenario, args)
+        world = load_world(scenario.world)
+        try:
+            result = plan(world, start=scenario.start, goal=scenario.goal, config=config,
+                          vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
+        except PointError as error:
+            raise _blame_point_flags(error, args) from None
+        placed = folder.commit("plan.json", plan_to_dict(result))
     t = result.timings_s
     if result.gcs is not None:
         g = result.gcs
@@ -139,23 +176,75 @@ def cmd_plan(args):
              f"(limits less the {f.margin:.0%} margin), time scale {f.time_scale:.3f}"
              if scenario.vehicle.has_thrust_limits else " (no rotor limits)")
           + f"; max tilt {f.max_tilt_rad:.2f} rad, max body rate {f.max_body_rate_rad_s:.2f} rad/s")
-    print(f"wrote {path}")
+    print(f"wrote {placed['plan.json']}")
     return 0
 
 
+def _check_flight_length(duration_s, trajectory_s, args):
+    """Refuses a flight over the long-flight limits unless --allow-long-flight is given.
+
+    trajectory_s: the planned trajectory's duration (s), or None to check only the 24 h limit.
+    """
+    if args.allow_long_flight:
+        return
+    limit = math.inf if trajectory_s is None else max(LONG_FLIGHT_TRAJECTORY_FACTOR * trajectory_s,
+                                                       LONG_FLIGHT_FLOOR_S)
+    source = f"--duration {args.duration:g}" if args.duration is not None else \
+        f"{args.input}: the flight's duration"
+    if duration_s > LONG_FLIGHT_S:
+        raise InputError(f"{source} s is longer than 24 h ({LONG_FLIGHT_S:g} s) of simulated "
+                         "time; pass --allow-long-flight to fly it anyway")
+    if duration_s > limit:
+        raise InputError(f"{source} s is over {LONG_FLIGHT_TRAJECTORY_FACTOR:g}x the "
+                         f"{trajectory_s:.3g} s planned trajectory ({limit:.3g} s); pass "
+                         "--allow-long-flight to fly it anyway")
+
+
+def _check_takeoff(scenario, plan, args):
+    """A start on the floor is a take-off: the initial perturbation must not push downward."""
+    if not plan.takeoff_from_floor:
+        return
+    perturbation = scenario.initial_perturbation
+    for key in ("position_m", "velocity_m_s"):
+        if getattr(perturbation, key)[2] < 0:
+            raise InputError(
+                f"{args.input}: the start lies on the floor (a take-off), so "
+                f"'initial_perturbation.{key}[2]' must be >= 0 (not downward), got "
+                f"{getattr(perturbation, key)[2]:g}")
+
+
 def cmd_fly(args):
+    from drake_quad.outputs.files import OutputFolder
+
+    with OutputFolder(args.out) as folder:  # checked and locked before any work
+        result, placed, meshcat = _fly_into(folder, args)
+    print(_flight_summary(result.scenario, result))
+    for path in placed.values():
+        print(f"wrote {path}")
+    if meshcat is not None:
+        from drake_quad.outputs.recording import serve_recording_forever
+        serve_recording_forever(meshcat)
+    return 0
+
+
+def _fly_into(folder, args):
+    """Plans and flies; every artifact is staged in `folder` and committed with report.json.
+
+    Returns (FlightResult, {file name: final path}, the live Meshcat or None)."""
     import dataclasses
 
-    from drake_quad.outputs.files import write_json_atomic
     from drake_quad.outputs.report import report_dict
-    from drake_quad.simulation.flight import fly
+    from drake_quad.planning.planner import plan as make_plan
+    from drake_quad.planning.world import load_world
+    from drake_quad.simulation.flight import flight_duration_s, fly
     from drake_quad.simulation.scenario import SEED_FORCE_PULSES
 
+    if args.duration is not None:
+        _check_flight_length(args.duration, None, args)  # the 24 h limit, before any work
     scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
+    _planner_settings(scenario, args)
     if args.controller:
         scenario.controller = args.controller
-    if args.planner:
-        scenario.planner.planner = args.planner
     if args.estimate_forces:
         scenario.estimate_forces = True
     if scenario.estimate_forces and scenario.controller != "se3":
@@ -167,13 +256,19 @@ def cmd_fly(args):
         scenario.forces = []
     elif args.forces == "seed":
         scenario.forces = [dataclasses.replace(p) for p in SEED_FORCE_PULSES]
-    out = pathlib.Path(args.out)
+    world = load_world(scenario.world)
     try:
-        result = fly(scenario, duration_s=args.duration, progress=sys.stderr.isatty())
+        plan = make_plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner,
+                         vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
     except PointError as error:
         raise _blame_point_flags(error, args) from None
+    _check_takeoff(scenario, plan, args)
+    trajectory_s = plan.trajectory.end_time()
+    duration_s = args.duration if args.duration is not None else flight_duration_s(scenario, trajectory_s)
+    _check_flight_length(duration_s, trajectory_s, args)
+    result = fly(scenario, plan=plan, world=world, duration_s=args.duration,
+                 progress=sys.stderr.isatty())
     report = report_dict(result)
-    artifacts = {}
     meshcat = None
     if args.meshcat:
         from pydrake.geometry import Meshcat
@@ -184,24 +279,14 @@ def cmd_fly(args):
                          planned_trajectory=result.plan.trajectory, log=result.log,
                          pulses=scenario.forces)
         if scenario.outputs.html and not args.no_html:
-            artifacts["html"] = record_flight_html(**recording, path=out / "flight.html",
-                                                   meshcat=meshcat)
+            record_flight_html(**recording, path=folder.staged("flight.html"), meshcat=meshcat)
         else:
             record_flight(meshcat=meshcat, **recording)
     if scenario.outputs.plots and not args.no_plots:
         from drake_quad.outputs.plots import write_plots
-        artifacts.update(write_plots(scenario_name=scenario.name, world=result.world,
-                                     plan=result.plan, log=result.log, pulses=scenario.forces,
-                                     out_dir=out))
-    report["artifacts"] = {name: str(path) for name, path in artifacts.items()}
-    report_path = write_json_atomic(out / "report.json", report)
-    print(_flight_summary(scenario, result))
-    for path in [report_path, *artifacts.values()]:
-        print(f"wrote {path}")
-    if meshcat is not None:
-        from drake_quad.outputs.recording import serve_recording_forever
-        serve_recording_forever(meshcat)
-    return 0
+        write_plots(scenario_name=scenario.name, world=result.world, plan=result.plan,
+                    log=result.log, pulses=scenario.forces, out_dir=folder.staging)
+    return result, folder.commit("report.json", report), meshcat
 
 
 def _flight_summary(scenario, result):
@@ -274,7 +359,6 @@ def make_parser():
     p.add_argument("--planner", choices=PLANNER_CHOICES,
                    help="grid search + minimum snap (astar, dijkstra) or safe boxes + GCS (gcs); "
                         "default: the scenario's")
-    p.add_argument("--resolution", type=_positive, help="grid cell size (m)")
     p.set_defaults(func=cmd_plan)
 
     f = sub.add_parser("fly", help="plan and fly a scenario")
@@ -282,6 +366,9 @@ def make_parser():
                    help="a scenario file, a bare world file, or a bundled name")
     _add_common(f)
     f.add_argument("--duration", type=_positive, help="simulated time (s)")
+    f.add_argument("--allow-long-flight", action="store_true",
+                   help=f"fly longer than {LONG_FLIGHT_TRAJECTORY_FACTOR:g}x the planned trajectory "
+                        "or 24 h of simulated time")
     f.add_argument("--controller", choices=tuple(CONTROLLERS),
                    help="override the scenario's controller")
     f.add_argument("--planner", choices=PLANNER_CHOICES, help="override the scenario's planner")

@@ -11,8 +11,14 @@ import numpy as np
 import pytest
 
 from drake_quad.errors import PointError, ResourceLimitError
-from drake_quad.planning.grid import (DEFAULT_MAX_MEMORY_BYTES, GRID_BYTES_PER_CELL, SEARCH_BYTES_PER_CELL,
-                                      OccupancyGrid, check_grid_size, grid_shape_and_memory)
+from drake_quad.planning.grid import (
+    DEFAULT_MAX_MEMORY_BYTES,
+    GRID_BYTES_PER_CELL,
+    SEARCH_BYTES_PER_CELL,
+    OccupancyGrid,
+    check_grid_size,
+    grid_shape_and_memory,
+)
 from drake_quad.planning.planner import PlanConfig, plan, plan_to_dict
 from drake_quad.planning.world import World
 

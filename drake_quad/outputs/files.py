@@ -1,11 +1,38 @@
-"""Atomic output files: write to a temporary file in the same folder, then rename, so a
-crash or Ctrl-C never leaves a half-written report, plot or recording behind."""
+"""Output files and folders that never hold a half-written file or a mix of two runs.
+
+`atomic_writer` writes one file: a temporary file in the same folder, then a rename.
+
+`OutputFolder` holds one run's whole set (report.json or plan.json and the recording and plots):
+  - before any work it checks the folder (creating it), so a bad `--out` fails at once;
+  - it locks the folder (fcntl.flock on `.drake-quad.lock`, holding the pid; the kernel drops
+    the lock when the process dies, even by SIGKILL), so a second run into it is refused with
+    the first one's pid;
+  - it removes the temporary files that killed earlier runs left (their staging folders and
+    `.*.tmp` files: under the lock no other run can own them);
+  - every artifact is written into a staging folder inside it, and `commit` moves them all into
+    place at the end with SIGINT and SIGTERM held off, the manifest (report.json / plan.json,
+    listing each artifact's file, size and sha256) last, and removes the files the previous
+    manifest listed that this run did not write. An interrupted run removes its staging folder,
+    so the folder keeps the previous complete set. (SIGKILL can only leave a staging folder,
+    removed by the next run; the renames themselves take microseconds.)
+"""
 
 import contextlib
+import errno
+import fcntl
+import hashlib
 import json
 import os
 import pathlib
+import shutil
+import signal
 import tempfile
+
+from drake_quad.errors import InputError
+
+# The lock file and the staging folders' prefix inside an output folder.
+LOCK_NAME = ".drake-quad.lock"
+STAGING_PREFIX = ".drake-quad-staging-"
 
 
 def _new_file_mode() -> int:
@@ -44,3 +71,159 @@ def write_text_atomic(path, text: str) -> pathlib.Path:
 
 def write_json_atomic(path, data) -> pathlib.Path:
     return write_text_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
+
+
+def sha256_of(path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for chunk in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+class OutputFolder:
+    """One run's output folder: checked, locked, staged, and put in place together.
+
+    Use as a context manager:
+
+        with OutputFolder(out, flag="--out") as folder:     # checks and locks, or InputError
+            ... write artifacts to folder.staged("flight.html") ...
+            folder.commit("report.json", report)            # all in place, manifest last
+    """
+
+    def __init__(self, folder, *, flag: str = "--out"):
+        self.folder = pathlib.Path(folder)
+        self._flag = flag
+        self._lock_fd = None
+        self.staging = None
+
+    def _fail(self, reason: str) -> InputError:
+        return InputError(f"{self._flag} {self.folder}: {reason}")
+
+    def __enter__(self) -> "OutputFolder":
+        self._check_and_create()
+        self._lock()
+        try:
+            self._remove_stale_files()
+            self.staging = pathlib.Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.folder))
+        except OSError as e:
+            self._unlock()
+            raise self._fail(f"the folder is not writable ({e.strerror or e})") from None
+        return self
+
+    def __exit__(self, *exc_info):
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            self.staging = None
+        self._unlock()
+        return False
+
+    def _check_and_create(self):
+        folder = self.folder
+        if folder.exists() and not folder.is_dir():
+            raise self._fail("is a file, not a folder")
+        for parent in folder.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise self._fail(f"{parent} is a file, not a folder")
+                break
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise self._fail(f"cannot create the folder ({e.strerror or e})") from None
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise self._fail("the folder is not writable (permission denied)")
+
+    def _lock(self):
+        path = self.folder / LOCK_NAME
+        while True:
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as e:
+                raise self._fail(f"the folder is not writable ({e.strerror or e})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                    os.close(fd)
+                    raise self._fail(f"cannot lock the folder ({e.strerror or e})") from None
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise self._fail(f"the folder is in use by another drake-quad run (pid {holder}); "
+                                 "wait for it to finish or choose another folder") from None
+            # The holder before us may have removed the file after we opened it: lock the file
+            # that is there now.
+            try:
+                same = os.fstat(fd).st_ino == os.stat(path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._lock_fd = fd
+
+    def _unlock(self):
+        if self._lock_fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.folder / LOCK_NAME)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def _remove_stale_files(self):
+        for entry in self.folder.iterdir():
+            if entry.name.startswith(STAGING_PREFIX) and entry.is_dir():
+                shutil.rmtree(entry, ignore_errors=True)
+            elif entry.name.startswith(".") and entry.name.endswith(".tmp") and entry.is_file():
+                entry.unlink()
+
+    def staged(self, name: str) -> pathlib.Path:
+        """Where to write the artifact `name` (a file name) during the run."""
+        return self.staging / name
+
+    def commit(self, manifest_name: str, manifest: dict) -> dict[str, pathlib.Path]:
+        """Puts every staged file in place, then the manifest with its `artifacts` list.
+
+        Args:
+            manifest_name: "report.json" or "plan.json".
+            manifest: its content; `artifacts` is set here to {file name: {"bytes", "sha256"}}
+                of every staged file.
+
+        Returns:
+            {file name: final path}, the manifest last.
+        """
+        staged = sorted(p for p in self.staging.iterdir() if p.is_file() and not p.name.startswith("."))
+        manifest = dict(manifest)
+        manifest["artifacts"] = {p.name: {"bytes": p.stat().st_size, "sha256": sha256_of(p)}
+                                 for p in staged}
+        write_json_atomic(self.staging / manifest_name, manifest)
+        previous = self._previous_artifacts(manifest_name)
+        placed = {}
+        blocked = {signal.SIGINT, signal.SIGTERM}
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
+        try:
+            for path in staged:
+                os.replace(path, self.folder / path.name)
+                placed[path.name] = self.folder / path.name
+            for name in previous - set(placed) - {manifest_name}:
+                with contextlib.suppress(FileNotFoundError):
+                    (self.folder / name).unlink()
+            os.replace(self.staging / manifest_name, self.folder / manifest_name)
+            placed[manifest_name] = self.folder / manifest_name
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        return placed
+
+    def _previous_artifacts(self, manifest_name: str) -> set[str]:
+        """File names the folder's current manifest lists (empty if none or unreadable)."""
+        try:
+            listed = json.loads((self.folder / manifest_name).read_text(encoding="utf-8")).get("artifacts")
+        except (OSError, ValueError, AttributeError):
+            return set()
+        if not isinstance(listed, dict):
+            return set()
+        # Only plain file names inside the folder: a manifest is not trusted to name others.
+        return {name for name in listed if isinstance(name, str) and name == pathlib.Path(name).name
+                and not name.startswith(".")}

@@ -36,9 +36,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drake_quad.errors import PlanningError, PointError
-from drake_quad.planning.feasibility import (DEFAULT_MARGIN_FRACTION, DEFAULT_SAMPLE_PERIOD_S,
-                                             Feasibility, feasibility_of_coefficients,
-                                             time_scale_for_feasibility, time_scaled_coefficients)
+from drake_quad.planning.feasibility import (
+    DEFAULT_MARGIN_FRACTION,
+    DEFAULT_SAMPLE_PERIOD_S,
+    Feasibility,
+    feasibility_of_coefficients,
+    time_scale_for_feasibility,
+    time_scaled_coefficients,
+)
 from drake_quad.planning.geometry import check_point_clear_of_bounds
 from drake_quad.planning.gcs import GcsConfig, GcsPlan, plan_in_safe_boxes
 from drake_quad.planning.grid import DEFAULT_MAX_MEMORY_BYTES, OccupancyGrid

@@ -26,6 +26,7 @@ parent array: a cell's cost is, exactly in floating point, its predecessor's plu
 from __future__ import annotations
 
 import itertools
+import threading
 from dataclasses import dataclass
 
 import numba
@@ -192,10 +193,15 @@ def _predecessor(g, flat_offsets, step_costs, cell, g_cell):
     return -1, np.inf  # unreachable: the search set g_cell from some neighbour
 
 
-@numba.njit(cache=True)
+# The kernel reads its stop flag once per this many expanded cells (a power of two): about a
+# millisecond of work, so Ctrl-C ends a search at once.
+_STOP_POLL_MASK = (1 << 14) - 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _search_kernel(
     free, stride_i, stride_j, start, goal, flat_offsets, offsets_ijk, step_costs,
-    distance_i, distance_j, distance_k, heuristic_weights, use_heuristic,
+    distance_i, distance_j, distance_k, heuristic_weights, use_heuristic, stop,
 ):
     """Best-first search on the padded, flattened grid.
 
@@ -213,6 +219,7 @@ def _search_kernel(
       distance_i, distance_j, distance_k: (padded extent,) float64, |index - goal index| per axis.
       heuristic_weights: (6, 3) from grid_distance_weights.
       use_heuristic: True for A*, False for Dijkstra.
+      stop: (1,) uint8; the search gives up (found False) soon after stop[0] becomes nonzero.
 
     Returns:
       (found, nodes_expanded, cost_m, path flat indices start..goal).
@@ -240,6 +247,8 @@ def _search_kernel(
         nodes_expanded += 1
         if cell == goal:
             found = True
+            break
+        if (nodes_expanded & _STOP_POLL_MASK) == 0 and stop[0] != 0:
             break
         ci = 0
         cj = 0
@@ -284,6 +293,37 @@ def _search_kernel(
         path[index] = cell
         cell, g_cell = _predecessor(g, flat_offsets, step_costs, cell, g_cell)
     return True, nodes_expanded, cost, path
+
+
+def _run_interruptibly(kernel, *args):
+    """Runs a nogil numba kernel (its last argument a (1,) uint8 stop flag) in a worker thread.
+
+    Compiled code never returns to the interpreter, so Python cannot raise KeyboardInterrupt
+    inside it (the interrupt surfaced as "SystemError: ... returned a result with an exception
+    set"). The main thread waits here instead, where Ctrl-C raises at once; it then sets the
+    flag, which the kernel polls, waits for the kernel to return, and raises the interrupt.
+    """
+    stop = np.zeros(1, dtype=np.uint8)
+    outcome = {}
+
+    def work():
+        try:
+            outcome["value"] = kernel(*args, stop)
+        except BaseException as error:  # re-raised in the calling thread
+            outcome["error"] = error
+
+    worker = threading.Thread(target=work, name="drake_quad_search", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.1)
+    except BaseException:
+        stop[0] = 1
+        worker.join()
+        raise
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -398,10 +438,10 @@ def find_path(grid, start, goal, planner="astar"):
     distance_i, distance_j, distance_k = (
         np.abs(np.arange(padded_shape[axis]) - goal_ijk[axis]).astype(np.float64) for axis in range(3)
     )
-    found, nodes_expanded, _, flat_path = _search_kernel(
-        free, stride_i, stride_j, int(start_ijk @ strides), int(goal_ijk @ strides), offsets @ strides,
-        offsets, costs, distance_i, distance_j, distance_k, grid_distance_weights(resolution),
-        planner == "astar",
+    found, nodes_expanded, _, flat_path = _run_interruptibly(
+        _search_kernel, free, stride_i, stride_j, int(start_ijk @ strides), int(goal_ijk @ strides),
+        offsets @ strides, offsets, costs, distance_i, distance_j, distance_k,
+        grid_distance_weights(resolution), planner == "astar",
     )
     if not found:
         raise NoPathError(
