@@ -46,6 +46,8 @@ QUICK_CITY_SIZES = (4,)
 LARGE_CITY_BUILDINGS = 64
 LARGE_CITY_RESOLUTION_M = 0.2
 PIPELINES = ("astar", "gcs")
+# Two values within this share of the larger are a tie in "where each wins".
+TIE_RELATIVE = 0.05
 
 
 @dataclass
@@ -240,13 +242,18 @@ def write_plot(rows, path):
 
 def _wins(by_world, key, smaller_wins=True):
     """{pipeline: [world, ...]} where that pipeline's `key` is better (both succeeded)."""
-    wins = {pipeline: [] for pipeline in PIPELINES}
+    wins = {pipeline: [] for pipeline in (*PIPELINES, "tie")}
     for name, rows in by_world.items():
         if not all(p in rows and rows[p].success for p in PIPELINES):
             continue
         a, g = getattr(rows["astar"], key), getattr(rows["gcs"], key)
-        better_gcs = g < a if smaller_wins else g > a
-        wins["gcs" if better_gcs else "astar"].append(f"{name} ({a:.3g} vs {g:.3g})")
+        if not (math.isfinite(a) and math.isfinite(g)):
+            continue
+        if abs(a - g) <= TIE_RELATIVE * max(abs(a), abs(g)):
+            winner = "tie"
+        else:
+            winner = "gcs" if (g < a if smaller_wins else g > a) else "astar"
+        wins[winner].append(f"{name} ({a:.3g} vs {g:.3g})")
     return wins
 
 
@@ -285,7 +292,9 @@ def report_markdown(rows) -> str:
         wins = _wins(by_world, key, smaller)
         lines.append(f"- **{label}**: A* on {len(wins['astar'])} "
                      f"({', '.join(wins['astar']) or 'none'}); GCS on {len(wins['gcs'])} "
-                     f"({', '.join(wins['gcs']) or 'none'}).")
+                     f"({', '.join(wins['gcs']) or 'none'})"
+                     + (f"; within {TIE_RELATIVE:.0%} on {len(wins['tie'])} ({', '.join(wins['tie'])})"
+                        if wins["tie"] else "") + ".")
     lines += [
         f"- **failures**: {', '.join(failures) or 'none'}.",
         f"- **collisions in flight**: {', '.join(collisions) or 'none'}.",
@@ -300,7 +309,9 @@ def report_markdown(rows) -> str:
         "lies in boxes that keep the margins from every obstacle and wall (every Bezier control",
         "point in its box), so it is collision-free by construction; the A* pipeline's is checked",
         "exactly against the inflated boxes after the fact. GCS pays in plan time: a conic",
-        "program over the corridor of boxes, and the boxes themselves on large grids.",
+        "program over the corridor of boxes, and the boxes themselves on large grids; and its",
+        "trajectories, at the bounds and with far more snap, are tracked with errors tens of",
+        "times larger than the A* pipeline's slow ones, still about a centimetre at most.",
         "",
     ]
     return "\n".join(lines)

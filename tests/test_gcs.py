@@ -213,3 +213,15 @@ def test_config_errors_name_the_field():
         PlanConfig(planner="gcs", gcs=GcsConfig(max_speed_m_s=0.0)).validate()
     with pytest.raises(ValueError, match=r"PlanConfig.gcs.solver"):
         PlanConfig(planner="gcs", gcs=GcsConfig(solver="mosek")).validate()
+
+
+def test_fixed_total_duration_slows_the_same_curve(seed_world, seed_plan):
+    fastest = seed_plan.trajectory.end_time()
+    slow = plan(seed_world, config=PlanConfig(planner="gcs", total_duration_s=2.0 * fastest))
+    assert slow.trajectory.end_time() == pytest.approx(2.0 * fastest, rel=1e-12)
+    # p_slow(t) = p_fast(t / 2): same path, and the snap cost scales as 2^-7.
+    for t in np.linspace(0.0, fastest, 7):
+        np.testing.assert_allclose(slow.trajectory.value(2.0 * t), seed_plan.trajectory.value(t), atol=1e-9)
+    assert slow.snap_cost == pytest.approx(seed_plan.snap_cost * 2.0 ** -7, rel=1e-9)
+    with pytest.raises(PlanningError, match="total_duration_s"):
+        plan(seed_world, config=PlanConfig(planner="gcs", total_duration_s=0.5 * fastest))

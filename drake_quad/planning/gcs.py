@@ -6,10 +6,14 @@
    obstacles with convex optimization", Science Robotics 2023): pydrake's
    GcsTrajectoryOptimization over a corridor of those boxes, minimizing time plus a path-length
    weight under per-axis velocity bounds, solved by its convex relaxation and rounding with an
-   open solver (Clarabel or SCS). The corridor is the boxes on near-shortest routes of the box
+   open solver (Clarabel or SCS). Acceleration is not bounded here: Drake's
+   AddNonlinearDerivativeBounds is nonconvex (a surrogate in the relaxation, a nonlinear
+   constraint in the rounding), while the smoothing below bounds it exactly as linear
+   constraints. The corridor is the boxes on near-shortest routes of the box
    graph (centre-to-centre Dijkstra from the start's and the goal's boxes), at most
    `max_regions` of them: the relaxation's size grows with the edges, and with many overlapping
-   boxes it is weak, so a small corridor is both faster and no worse.
+   boxes it is weak (on forest.yaml, 80 boxes took 11 s and rounded to a 13.3 s path where 20
+   boxes took 0.26 s for 9.4 s), so a small corridor is both faster and no worse.
 3. Smoothing, on the box sequence GCS chose: one Bezier curve of degree 9 per box, with
    C^3 continuity at the junctions (continuous position, velocity, acceleration and jerk; snap
    is continuous within each segment), rest at both ends, and every control point inside its
@@ -18,9 +22,11 @@
    the inflated obstacles by construction. Velocity and acceleration bounds are linear
    constraints on the derivative curves' control points (the same hull argument). Each axis is
    a quadratic program (minimum snap, integral of |d^4 p / dt^4|^2) solved with Clarabel through
-   pydrake.solvers.MathematicalProgram. The segment durations are GCS's, scaled by one factor
-   found by bisection: the smallest for which the bounds hold (a larger factor only slows every
-   derivative, so feasibility is monotone), times (1 + time_margin).
+   pydrake.solvers.MathematicalProgram. The segment durations start from a rest-to-rest
+   trapezoidal speed profile along GCS's junction points (smoothing_durations), scaled by one
+   factor found by bisection: the smallest for which the bounds hold (a larger factor only slows
+   every derivative, so feasibility is monotone), times (1 + time_margin); then `refinements`
+   rounds shorten the segments whose hulls stay below the bounds and bisect again.
 
 Units: metres, seconds, world frame W.
 """

@@ -84,7 +84,8 @@ class PlanConfig:
     c_tau: float = 50.0
     # Time allocation: "fast" (analytic gradient, L-BFGS-B) or "seed" (the study's descent).
     time_allocation: str = "fast"
-    # Total trajectory duration (s); None lets the time penalty decide it.
+    # Total trajectory duration (s); None lets the time penalty decide it (planner gcs: the
+    # vehicle bounds; a longer total slows its curve uniformly, a shorter one is an error).
     total_duration_s: float | None = None
     # Seed of the random initial segment times of the "seed" method (non-negative integer).
     seed: int = 0
@@ -421,9 +422,20 @@ def _plan_gcs(world, start, goal, config, grid, timings, t_begin, vehicle, yaw_r
             f"the smoothed GCS trajectory enters {hit.obstacle!r} in segment {hit.segment} at "
             f"t = {hit.t_global_s:.3f} s although its control points lie in the safe boxes: the "
             f"boxes are not free (a bug)")
+    coefficients, durations, snap_cost = smoothing.coefficients, smoothing.durations_s, smoothing.snap_cost
+    if config.total_duration_s is not None:
+        # A fixed duration slows the curve uniformly (the path and its certificate unchanged); it
+        # may not speed it past the vehicle bounds.
+        scale = config.total_duration_s / durations.sum()
+        if scale < 1.0:
+            raise PlanningError(
+                f"PlanConfig.total_duration_s = {config.total_duration_s:g} s is shorter than the "
+                f"fastest GCS trajectory within the bounds ({durations.sum():.3f} s at "
+                f"{config.gcs.max_speed_m_s:g} m/s, {config.gcs.max_acceleration_m_s2:g} m/s^2 per axis)")
+        coefficients, durations = time_scaled_coefficients(coefficients, durations, scale)
+        snap_cost *= scale ** -7  # J_snap(k T) = k^-7 J_snap(T)
     coefficients, durations, snap_cost, feasible = _fit_vehicle(
-        smoothing.coefficients, smoothing.durations_s, smoothing.snap_cost, vehicle, yaw_rad, config,
-        timings)
+        coefficients, durations, snap_cost, vehicle, yaw_rad, config, timings)
     junctions = result.solution.junctions_W
     waypoints = np.vstack([smoothing.control_points_W[:, 0], smoothing.control_points_W[-1:, -1]])
     search = SearchResult(path=junctions, length_m=result.path_length_m,

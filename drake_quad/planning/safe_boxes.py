@@ -125,12 +125,11 @@ def _grow(blocked, lo, hi):
 
 @numba.njit(cache=True)
 def _decompose_kernel(occupied):
+    """(lo, hi) of the maximal boxes and (lo, hi) of the partition they grew from, (B, 3) cells."""
     nx, ny, nz = occupied.shape
     covered = occupied.copy()
-    capacity = 1024
-    los = np.empty((capacity, 3), dtype=np.int64)
-    his = np.empty((capacity, 3), dtype=np.int64)
-    count = 0
+    # A list, not a growing array: reassigning arrays inside the scan made numba's loop 10x slower.
+    boxes = []
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -140,21 +139,19 @@ def _decompose_kernel(occupied):
                 hi = lo + 1
                 _grow(covered, lo, hi)
                 covered[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = True
-                if count == capacity:
-                    capacity *= 2
-                    los2 = np.empty((capacity, 3), dtype=np.int64)
-                    his2 = np.empty((capacity, 3), dtype=np.int64)
-                    los2[:count] = los[:count]
-                    his2[:count] = his[:count]
-                    los, his = los2, his2
-                los[count] = lo
-                his[count] = hi
-                count += 1
-    partition_lo = los[:count].copy()
-    partition_hi = his[:count].copy()
+                boxes.append((lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]))
+    count = len(boxes)
+    partition_lo = np.empty((count, 3), dtype=np.int64)
+    partition_hi = np.empty((count, 3), dtype=np.int64)
     for n in range(count):
-        _grow(occupied, los[n], his[n])
-    return los[:count].copy(), his[:count].copy(), partition_lo, partition_hi
+        for axis in range(3):
+            partition_lo[n, axis] = boxes[n][axis]
+            partition_hi[n, axis] = boxes[n][3 + axis]
+    lo_cells = partition_lo.copy()
+    hi_cells = partition_hi.copy()
+    for n in range(count):
+        _grow(occupied, lo_cells[n], hi_cells[n])
+    return lo_cells, hi_cells, partition_lo, partition_hi
 
 
 @numba.njit(cache=True)
