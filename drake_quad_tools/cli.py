@@ -16,6 +16,7 @@ traceback.
 
 import argparse
 import math
+import os
 import sys
 
 from drake_quad.errors import InputError, PlanningError, PointError, ScenarioError
@@ -417,6 +418,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("drake-quad: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader of stdout left early (`drake-quad worlds | head -3`): no traceback, and
+        # no second error when Python flushes stdout at exit (the recipe of Python's signal
+        # module documentation, exit code 1).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

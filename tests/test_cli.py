@@ -216,3 +216,12 @@ def test_bundled_data_is_found_from_the_top_of_a_clone(tmp_path):
                          cwd=clone, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert pathlib.Path(run.stdout.strip()) == (clone / "worlds" / "seed_case2.yaml").resolve()
+
+
+def test_a_closed_pipe_is_not_a_traceback():
+    # The reader exits at once (as `head` does once it has its lines): writing raises EPIPE.
+    run = subprocess.run(["bash", "-o", "pipefail", "-c",
+                          f"'{sys.executable}' -m drake_quad_tools.cli worlds | true"],
+                         capture_output=True, text=True)
+    assert "Traceback" not in run.stderr and "BrokenPipe" not in run.stderr, run.stderr
+    assert run.returncode == 1
