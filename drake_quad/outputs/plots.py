@@ -171,7 +171,9 @@ def _save(figure, path: pathlib.Path) -> pathlib.Path:
 
 
 def _errors_figure(Figure, data, scenario_name):
-    figure = Figure(figsize=(8.0, 6.0), layout="constrained")
+    figure = Figure(figsize=(8.0, 6.0))
+    # Fixed margins: constrained layout costs more drawing time than the whole figure.
+    figure.subplots_adjust(left=0.1, right=0.98, top=0.93, bottom=0.14, hspace=0.08)
     top, bottom = figure.subplots(2, 1, sharex=True)
     t_s, e_p, psi = data["t_s"], data["position_error_m"], data["attitude_error"]
     for axes in (top, bottom):
@@ -190,7 +192,7 @@ def _errors_figure(Figure, data, scenario_name):
     top.set_xlim(t_s[0], t_s[-1])
     handles, labels = top.get_legend_handles_labels()
     more = bottom.get_legend_handles_labels()
-    figure.legend(handles + more[0][-1:], labels + more[1][-1:], loc="outside lower center",
+    figure.legend(handles + more[0][-1:], labels + more[1][-1:], loc="lower center",
                   fontsize=9, ncols=3)
     figure.suptitle(f"{scenario_name}: (a) position error |e_p| and attitude error Psi")
     return figure
@@ -207,7 +209,10 @@ def thrust_axis_limits(thrusts_N) -> tuple[float, float]:
 def _thrusts_figure(Figure, data, scenario_name):
     # One panel per rotor: opposite rotors (1 and 3, 2 and 4) differ only by the small torque
     # commands, so on one axes their traces would lie on top of each other.
-    figure = Figure(figsize=(8.0, 7.5), layout="constrained")
+    figure = Figure(figsize=(8.0, 7.5))
+    # Fixed margins instead of constrained layout, which doubles this figure's drawing time
+    # (0.6 s against 0.3 s measured) for four panels whose labels have known sizes.
+    figure.subplots_adjust(left=0.085, right=0.985, top=0.925, bottom=0.115, hspace=0.32)
     panels = figure.subplots(4, 1, sharex=True, sharey=True)
     t_s, thrusts = data["t_s"], data["rotor_thrusts_N"]
     # A brief spike (the study's initial 10 degree yaw error against its small drag-torque
@@ -233,7 +238,7 @@ def _thrusts_figure(Figure, data, scenario_name):
     handles, labels = panels[0].get_legend_handles_labels()
     if "force pulse" in labels:
         figure.legend([handles[labels.index("force pulse")]], ["force pulse"],
-                      loc="outside lower center", fontsize=9)
+                      loc="lower center", fontsize=9)
     figure.suptitle(f"{scenario_name}: (b) thrust of each rotor")
     return figure
 
