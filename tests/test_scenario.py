@@ -151,3 +151,10 @@ def test_a_scenario_pickles_with_its_simulator_config():
     copy = pickle.loads(pickle.dumps(scenario))
     assert copy.simulator_config.accuracy == 3e-5
     assert copy.simulator_config.max_step_size == 0.05 and copy.forces == scenario.forces
+
+
+def test_scenarios_compare_by_value_simulator_config_included():
+    first, second = (load_scenario(WORLDS / "seed_case2.yaml") for _ in range(2))
+    assert first == second and first.simulator_config is not second.simulator_config
+    second.simulator_config.accuracy = 1e-5
+    assert first != second

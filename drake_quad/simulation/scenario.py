@@ -165,6 +165,12 @@ class Scenario:
         state["simulator_config"] = {f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__}
         return state
 
+    def __eq__(self, other):
+        # pydrake's SimulatorConfig compares by identity; compare its fields instead.
+        if type(other) is not type(self):
+            return NotImplemented
+        return self.__getstate__() == other.__getstate__()
+
     def __setstate__(self, state):
         state = dict(state)
         state["simulator_config"] = SimulatorConfig(**state["simulator_config"])
