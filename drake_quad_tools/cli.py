@@ -19,7 +19,7 @@ import math
 import os
 import sys
 
-from drake_quad.errors import InputError, PlanningError, PointError, ScenarioError
+from drake_quad.errors import InputError, PlanningError, PointError, ResourceLimitError, ScenarioError
 from drake_quad.resources import bundled_catalog, input_kind, resolve_input
 
 # Exit codes (see the module docstring).
@@ -97,6 +97,16 @@ def load_input(name_or_path, *, start=None, goal=None):
     return scenario_for_world(path, start=start, goal=goal)
 
 
+def _blame_input(error: InputError, args) -> InputError:
+    """A planner's InputError with its source named: the flag for a --start/--goal point, the
+    input file for a key of it; a resource limit already names its setting."""
+    if isinstance(error, PointError):
+        return _blame_point_flags(error, args)
+    if isinstance(error, ResourceLimitError):
+        return error
+    return InputError(f"{args.input}: {error}")
+
+
 def _blame_point_flags(error: PointError, args) -> PointError:
     """The error with the flag named when the offending start or goal came from --start/--goal."""
     for which in ("start", "goal"):
@@ -154,8 +164,8 @@ def cmd_plan(args):
         try:
             result = plan(world, start=scenario.start, goal=scenario.goal, config=config,
                           vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
-        except PointError as error:
-            raise _blame_point_flags(error, args) from None
+        except InputError as error:
+            raise _blame_input(error, args) from None
         placed = folder.commit("plan.json", plan_to_dict(result))
     t = result.timings_s
     if result.gcs is not None:
@@ -261,8 +271,8 @@ def _fly_into(folder, args):
     try:
         plan = make_plan(world, start=scenario.start, goal=scenario.goal, config=scenario.planner,
                          vehicle=scenario.vehicle, yaw_rad=scenario.yaw_rad)
-    except PointError as error:
-        raise _blame_point_flags(error, args) from None
+    except InputError as error:
+        raise _blame_input(error, args) from None
     _check_takeoff(scenario, plan, args)
     trajectory_s = plan.trajectory.end_time()
     duration_s = args.duration if args.duration is not None else flight_duration_s(scenario, trajectory_s)

@@ -64,3 +64,16 @@ def test_takeoff_flight_is_reported(tmp_path, capsys):
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["plan"]["takeoff_from_floor"] is True
     assert report["flight"]["collision"] is None
+
+
+def test_too_short_total_duration_names_the_file_and_key(tmp_path, capsys):
+    scenario = tmp_path / "rushed.yaml"
+    scenario.write_text("world: room.yaml\nplanner: {resolution: 0.2, total_duration_s: 0.01}\n")
+    (tmp_path / "room.yaml").write_text(
+        "bounds: {min: [0, 0, 0], max: [4, 4, 3]}\nstart: [1, 1, 1]\ngoal: [3, 3, 1.5]\n")
+    assert main(["plan", str(scenario), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    # One straight segment: at least 1 x 0.05 s.
+    assert err == [f"drake-quad: error: {scenario}: 'planner.total_duration_s' = 0.01 s is too short for "
+                   "the 1 segments of this path: at least 1 x 0.05 s = 0.05 s (each segment lasts at "
+                   "least 0.05 s)"]

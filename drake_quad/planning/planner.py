@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drake_quad.errors import PlanningError, PointError
+from drake_quad.errors import InputError, PlanningError, PointError
 from drake_quad.planning.feasibility import (
     DEFAULT_MARGIN_FRACTION,
     DEFAULT_SAMPLE_PERIOD_S,
@@ -51,7 +51,8 @@ from drake_quad.planning.minsnap import min_snap, piecewise_polynomial_from_coef
 from drake_quad.planning.prune import prune_path
 from drake_quad.planning.search import PLANNERS as SEARCH_PLANNERS
 from drake_quad.planning.search import SearchResult, find_path
-from drake_quad.planning.timealloc import DEFAULT_MAX_ITERATIONS, TimeAllocationResult, allocate_times
+from drake_quad.planning.timealloc import (DEFAULT_MAX_ITERATIONS, DEFAULT_MIN_DURATION_S,
+                                           TimeAllocationResult, allocate_times)
 from drake_quad.planning.trajectory_collision import Collision, find_collisions, first_collision_per_segment
 from drake_quad.planning.world import World
 from drake_quad.vehicle import VehicleParams, vehicle_to_dict
@@ -299,6 +300,13 @@ def plan(world, start=None, goal=None, config: PlanConfig | None = None, *, vehi
     initial_count = len(points)
 
     def solve():
+        segments = len(points) - 1
+        if config.total_duration_s is not None and config.total_duration_s < segments * DEFAULT_MIN_DURATION_S:
+            raise InputError(
+                f"'planner.total_duration_s' = {config.total_duration_s:g} s is too short for the "
+                f"{segments} segments of this path: at least {segments} x {DEFAULT_MIN_DURATION_S:g} s = "
+                f"{segments * DEFAULT_MIN_DURATION_S:g} s (each segment lasts at least "
+                f"{DEFAULT_MIN_DURATION_S:g} s)")
         t0 = time.perf_counter()
         allocation = allocate_times(np.array(points), c_tau=config.c_tau, method=config.time_allocation,
                                     seed=config.seed, total_duration=config.total_duration_s,
