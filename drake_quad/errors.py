@@ -55,3 +55,8 @@ class EulerSingularityError(FlightError):
 
 class ControllerSingularityError(FlightError):
     """A control law's desired attitude or inverse is undefined at the current state."""
+
+
+class CampaignSpecError(InputError):
+    """A campaign spec (or a campaign folder) is unreadable or malformed; the message names the
+    file and key."""

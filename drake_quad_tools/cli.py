@@ -4,6 +4,8 @@
   drake-quad plan WORLD_OR_SCENARIO   plan a path and a minimum-snap trajectory -> plan.json
   drake-quad fly SCENARIO             plan, then simulate the flight -> report.json, flight.html, plots
   drake-quad bench                    time each stage of the pipeline
+  drake-quad campaign SPEC --out DIR  fly a Monte Carlo campaign on Dask -> DIR/flights/*.parquet
+  drake-quad campaign-report DIR      rewrite a campaign's summary.md and plots
 
 A world or scenario is a file, or the name of a bundled one (`drake-quad fly seed_case2` works
 from any folder; `drake-quad worlds` lists them).
@@ -252,7 +254,16 @@ def _fly_into(folder, args):
 
     if args.duration is not None:
         _check_flight_length(args.duration, None, args)  # the 24 h limit, before any work
-    scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
+    controller_vehicle = None
+    if args.from_campaign is not None:
+        from drake_quad_tools.campaign_cli import campaign_flight
+        if args.flight is None or args.input is not None:
+            raise InputError("--from-campaign DIR takes --flight ID and no SCENARIO")
+        scenario, controller_vehicle, _ = campaign_flight(args.from_campaign, args.flight)
+    elif args.input is None:
+        raise InputError("fly needs a SCENARIO (or --from-campaign DIR --flight ID)")
+    else:
+        scenario = _apply_vehicle(load_input(args.input, start=args.start, goal=args.goal), args)
     _planner_settings(scenario, args)
     if args.controller:
         scenario.controller = args.controller
@@ -278,7 +289,7 @@ def _fly_into(folder, args):
     duration_s = args.duration if args.duration is not None else flight_duration_s(scenario, trajectory_s)
     _check_flight_length(duration_s, trajectory_s, args)
     result = fly(scenario, plan=plan, world=world, duration_s=args.duration,
-                 progress=sys.stderr.isatty())
+                 controller_vehicle=controller_vehicle, progress=sys.stderr.isatty())
     report = report_dict(result)
     meshcat = None
     if args.meshcat:
@@ -373,9 +384,12 @@ def make_parser():
     p.set_defaults(func=cmd_plan)
 
     f = sub.add_parser("fly", help="plan and fly a scenario")
-    f.add_argument("input", metavar="SCENARIO",
+    f.add_argument("input", metavar="SCENARIO", nargs="?",
                    help="a scenario file, a bare world file, or a bundled name")
     _add_common(f)
+    f.add_argument("--from-campaign", metavar="DIR",
+                   help="fly one flight of a campaign folder again (with --flight)")
+    f.add_argument("--flight", metavar="ID", help="flight id, e.g. seed_case1/se3/17")
     f.add_argument("--duration", type=_positive, help="simulated time (s)")
     f.add_argument("--allow-long-flight", action="store_true",
                    help=f"fly longer than {LONG_FLIGHT_TRAJECTORY_FACTOR:g}x the planned trajectory "
@@ -392,6 +406,9 @@ def make_parser():
     f.add_argument("--meshcat", action="store_true",
                    help="serve the recording live in Meshcat until Ctrl-C")
     f.set_defaults(func=cmd_fly)
+
+    from drake_quad_tools.campaign_cli import add_campaign_commands
+    add_campaign_commands(sub)
 
     b = sub.add_parser("bench", help="time the pipeline's stages")
     b.add_argument("--quick", action="store_true", help="fewer repeats")

@@ -1,0 +1,272 @@
+"""Running a campaign on Dask distributed: tasks out, Parquet rows in, resumable at any point.
+
+`run_campaign(spec, out_dir)` starts a LocalCluster of worker processes (one thread each), or
+connects to an existing scheduler (`scheduler="tcp://HOST:8786"`), and sends one task per chunk
+of flights of one configuration (drake_quad.campaign.flights.fly_task). Only the client writes
+results: as each task finishes, its rows not yet in DIR are appended to DIR/flights/ as one
+Parquet file (drake_quad.campaign.results). Hence:
+
+  - resume: a rerun reads the flight ids already in DIR and sends only the others;
+  - a killed worker loses nothing: the scheduler runs its unfinished tasks on another worker,
+    and a flight whose id was already written is not written twice;
+  - Ctrl-C cancels the outstanding tasks and leaves every finished row on disk.
+
+Granularity: a task flies `spec.batch_size` flights in one batched Diagram (or that many single
+flights when the plan varies), about 1-20 s of work against about a millisecond of scheduling
+and a few kilobytes of pickled spec, so the scheduling and serialization cost is far below 5%
+(CampaignRun.overhead_fraction measures it, tail imbalance included).
+
+Memory: pydrake does not free Python LeafSystems, so each Diagram a worker builds stays in its
+memory. Each worker has a memory limit (`worker_memory`); its nanny restarts a worker that
+passes 95% of it, and the scheduler reruns that worker's tasks elsewhere (nothing is lost, see
+above). Workers also retire after `worker_lifetime_s` when given (distributed's lifetime, with
+restart), for clusters that run many campaigns.
+"""
+
+import dataclasses
+import json
+import logging
+import os
+import pathlib
+import time
+import uuid
+from dataclasses import dataclass
+
+from drake_quad.campaign.results import append_rows, finished_flight_ids, results_schema
+from drake_quad.campaign.spec import CampaignSpec, flight_id, flight_values
+from drake_quad.errors import CampaignSpecError
+from drake_quad.outputs.files import write_json_atomic
+
+# The spec of the campaign a folder holds (plain data, CampaignSpec.to_dict()).
+SPEC_FILE = "campaign.json"
+# Default memory limit of each LocalCluster worker (bytes): the per-worker target.
+DEFAULT_WORKER_MEMORY_BYTES = 1_500_000_000
+# Flights per task when each flight needs its own Diagram (the plan varies).
+SINGLE_FLIGHTS_PER_TASK = 4
+
+
+@dataclass
+class CampaignRun:
+    """What one run of a campaign did."""
+
+    # Flights in the campaign, already in DIR before this run, and written by this run.
+    total_flights: int
+    skipped_flights: int
+    written_flights: int
+    # Of the written flights: not successful, and stopped by an exception.
+    failed_flights: int
+    error_flights: int
+    tasks: int
+    workers: int
+    # Wall time (s) from the first task sent to the last result written (cluster start apart).
+    wall_time_s: float
+    cluster_start_s: float
+    # Sum over tasks of their own wall time in the workers (s).
+    compute_s: float
+    # Simulated flight time (s) of the written flights.
+    simulated_s: float
+    interrupted: bool = False
+
+    @property
+    def overhead_fraction(self) -> float:
+        """1 - worker busy time / (workers x wall time): scheduling, serialization, result
+        writing and idle tails together (0 when there was nothing to do)."""
+        capacity = self.workers * self.wall_time_s
+        return max(0.0, 1.0 - self.compute_s / capacity) if capacity > 0 else 0.0
+
+
+def prepare_folder(spec: CampaignSpec, out_dir) -> pathlib.Path:
+    """Creates DIR and its campaign.json, or checks that DIR holds this same campaign."""
+    out_dir = pathlib.Path(out_dir)
+    spec_path = out_dir / SPEC_FILE
+    if spec_path.exists():
+        try:
+            stored = json.loads(spec_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise CampaignSpecError(f"{spec_path}: unreadable campaign file: {e}") from None
+        stored = {k: v for k, v in stored.items() if k != "batch_size"}
+        current = {k: v for k, v in spec.to_dict().items() if k != "batch_size"}
+        if json.dumps(stored) != json.dumps(current):
+            changed = sorted(k for k in set(stored) | set(current)
+                             if stored.get(k) != current.get(k))
+            raise CampaignSpecError(
+                f"--out {out_dir}: the folder holds a different campaign (the spec differs in "
+                f"{', '.join(changed)}); use a new folder or the same spec to resume")
+    else:
+        write_json_atomic(spec_path, spec.to_dict())
+    return out_dir
+
+
+def load_folder_spec(out_dir) -> CampaignSpec:
+    """The CampaignSpec of a campaign folder (from its campaign.json)."""
+    from drake_quad.campaign.spec import spec_from_dict
+
+    path = pathlib.Path(out_dir) / SPEC_FILE
+    if not path.is_file():
+        raise CampaignSpecError(f"{out_dir}: not a campaign folder (no {SPEC_FILE})")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise CampaignSpecError(f"{path}: unreadable campaign file: {e}") from None
+    return spec_from_dict(data, source=str(path), spec_dir=path.parent)
+
+
+def plan_tasks(spec: CampaignSpec, done_ids) -> list:
+    """[(configuration name, [indices])]: the flights not in `done_ids`, in chunks."""
+    chunk = SINGLE_FLIGHTS_PER_TASK if spec.varies_plan() else spec.batch_size
+    tasks = []
+    for config in spec.configurations():
+        pending = [i for i in range(spec.flights) if flight_id(config.name, i) not in done_ids]
+        tasks += [(config.name, pending[k:k + chunk]) for k in range(0, len(pending), chunk)]
+    return tasks
+
+
+def _quiet_dask_config(worker_lifetime_s):
+    import dask
+
+    settings = {
+        # Results are small and held by the client at once; no spilling, pause near the limit,
+        # the nanny restarts a worker at 95% of it.
+        "distributed.worker.memory.target": False,
+        "distributed.worker.memory.spill": False,
+        "distributed.worker.memory.pause": 0.90,
+        "distributed.worker.memory.terminate": 0.95,
+        "distributed.scheduler.work-stealing": True,
+    }
+    if worker_lifetime_s is not None:
+        settings.update({"distributed.worker.lifetime.duration": f"{worker_lifetime_s}s",
+                         "distributed.worker.lifetime.stagger": "5s",
+                         "distributed.worker.lifetime.restart": True})
+    return dask.config.set(settings)
+
+
+def start_local_cluster(workers: int, *, worker_memory=DEFAULT_WORKER_MEMORY_BYTES,
+                        worker_lifetime_s=None):
+    """A LocalCluster of `workers` single-threaded worker processes (no dashboard)."""
+    from distributed import LocalCluster
+
+    with _quiet_dask_config(worker_lifetime_s):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            memory_limit=worker_memory, dashboard_address=None,
+                            silence_logs=logging.ERROR)
+
+
+def _error_rows(spec, configuration_name, indices, error):
+    from drake_quad.campaign.flights import error_row
+
+    config = spec.configuration(configuration_name)
+    return [error_row(spec, config, index, flight_values(spec, config, index), error)
+            for index in indices]
+
+
+def run_campaign(spec: CampaignSpec, out_dir, *, workers=None, scheduler=None, client=None,
+                 worker_memory=DEFAULT_WORKER_MEMORY_BYTES, worker_lifetime_s=None,
+                 batched=True, progress=None) -> CampaignRun:
+    """Flies every flight of `spec` not yet in `out_dir`, appending rows as tasks finish.
+
+    Args:
+      workers: LocalCluster worker processes (default: os.cpu_count()); ignored with
+        `scheduler` or `client`.
+      scheduler: address of a running Dask scheduler, e.g. "tcp://10.0.0.5:8786".
+      client: an open distributed.Client to use (the caller closes it).
+      worker_memory: LocalCluster per-worker memory limit (bytes or a string such as "1.5GB").
+      worker_lifetime_s: LocalCluster workers restart after this long (s); None: never.
+      batched: fly the flights of a shared plan in batched Diagrams.
+      progress: None, or a callable progress(done, failed, total) called after each task.
+
+    Returns:
+      CampaignRun. On Ctrl-C the outstanding tasks are cancelled and the run returns with
+      interrupted=True; every finished row is in out_dir.
+    """
+    from distributed import Client, as_completed
+
+    out_dir = prepare_folder(spec, out_dir)
+    schema = results_schema(spec)
+    done = finished_flight_ids(out_dir)
+    total = spec.flights * len(spec.configurations())
+    tasks = plan_tasks(spec, done)
+    run = CampaignRun(total_flights=total, skipped_flights=len(done), written_flights=0,
+                      failed_flights=0, error_flights=0, tasks=len(tasks), workers=0,
+                      wall_time_s=0.0, cluster_start_s=0.0, compute_s=0.0, simulated_s=0.0)
+    if progress is not None:
+        progress(len(done), 0, total)
+    if not tasks:
+        return run
+
+    cluster = None
+    own_client = client is None
+    t0 = time.perf_counter()
+    try:
+        if client is None:
+            if scheduler is not None:
+                client = Client(scheduler)
+            else:
+                cluster = start_local_cluster(workers or os.cpu_count() or 1,
+                                              worker_memory=worker_memory,
+                                              worker_lifetime_s=worker_lifetime_s)
+                client = Client(cluster)
+        client.wait_for_workers(1)
+        run.workers = len(client.scheduler_info()["workers"])
+        run.cluster_start_s = time.perf_counter() - t0
+        return _run_tasks(client, spec, out_dir, schema, tasks, done, run, batched, progress,
+                          as_completed)
+    finally:
+        if own_client and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_tasks(client, spec, out_dir, schema, tasks, done, run, batched, progress,
+               as_completed):
+    from drake_quad.campaign.flights import fly_task
+
+    start = time.perf_counter()
+    tag = uuid.uuid4().hex[:8]
+    futures = {}
+    for name, indices in tasks:
+        key = f"fly-{tag}-{name}-{indices[0]}"
+        future = client.submit(fly_task, spec, name, indices, batched=batched, key=key,
+                               pure=False)
+        futures[future] = (name, indices)
+    written = set(done)
+    pending = set(futures)
+    try:
+        for future in as_completed(list(futures)):
+            pending.discard(future)
+            name, indices = futures[future]
+            try:
+                result = future.result()
+                rows, compute_s = result["rows"], result["compute_s"]
+            except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: record, go on.
+                rows, compute_s = _error_rows(spec, name, indices, error), 0.0
+            rows = [row for row in rows if row["flight_id"] not in written]
+            append_rows(out_dir, schema, rows)
+            written.update(row["flight_id"] for row in rows)
+            run.written_flights += len(rows)
+            run.failed_flights += sum(not row["success"] for row in rows)
+            run.error_flights += sum(row.get("error") is not None for row in rows)
+            run.simulated_s += sum(row.get("sim_duration_s") or 0.0 for row in rows)
+            run.compute_s += compute_s
+            if progress is not None:
+                progress(len(written), run.failed_flights, run.total_flights)
+    except KeyboardInterrupt:
+        client.cancel(list(pending))
+        run.interrupted = True
+    run.wall_time_s = time.perf_counter() - start
+    return run
+
+
+def campaign_summary_line(run: CampaignRun) -> str:
+    """One line about a run: flights, time, rate, aggregate real-time factor, overhead."""
+    rate = run.written_flights / run.wall_time_s if run.wall_time_s > 0 else 0.0
+    realtime = run.simulated_s / run.wall_time_s if run.wall_time_s > 0 else 0.0
+    return (f"{run.written_flights} flights in {run.wall_time_s:.1f} s with {run.workers} "
+            f"workers ({rate:.1f} flights/s, {realtime:.0f}x real time in aggregate; "
+            f"{run.skipped_flights} already done; {run.failed_flights} not successful, "
+            f"{run.error_flights} errors; scheduling and idle {100 * run.overhead_fraction:.1f}% "
+            f"of worker time; cluster start {run.cluster_start_s:.1f} s)")
+
+
+def as_dict(run: CampaignRun) -> dict:
+    return dict(dataclasses.asdict(run), overhead_fraction=run.overhead_fraction)

@@ -1,0 +1,127 @@
+"""Flying a campaign's flights in one process: the work of one task, returning result rows.
+
+A task is a list of flights of one configuration. When the configuration's flights share one
+plan (no varied key changes the world, start, goal or planner) the task flies them together in
+one batched Diagram (drake_quad.campaign.batched); otherwise one Diagram per flight. Either
+way a flight that raises becomes an error row carrying the message, and the task goes on.
+Worlds and plans are cached per process: planning is deterministic, so one Plan serves every
+flight of a configuration that a worker flies.
+"""
+
+import os
+import socket
+import time
+
+import numpy as np
+
+from drake_quad.campaign.spec import flight_id, flight_scenario
+
+# Per process: (world file, start, goal, planner settings) -> (World, Plan).
+_PLAN_CACHE = {}
+
+
+def world_and_plan(scenario):
+    """The scenario's World and Plan, computed once per process for equal planning inputs."""
+    from drake_quad.planning.planner import plan as make_plan
+    from drake_quad.planning.world import load_world
+
+    key = (scenario.world, repr(scenario.start), repr(scenario.goal), repr(scenario.planner))
+    if key not in _PLAN_CACHE:
+        world = load_world(scenario.world)
+        _PLAN_CACHE[key] = (world, make_plan(world, start=scenario.start, goal=scenario.goal,
+                                             config=scenario.planner))
+    return _PLAN_CACHE[key]
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def base_row(spec, configuration, index, values) -> dict:
+    from drake_quad.campaign.results import VARY_PREFIX
+
+    row = {"flight_id": flight_id(configuration.name, index),
+           "configuration": configuration.name, "scenario": configuration.scenario_name,
+           "controller": configuration.controller.label, "index": index,
+           "worker": worker_name(), "batch_size": 1}
+    row.update({VARY_PREFIX + key: value for key, value in values.items()})
+    return row
+
+
+def error_row(spec, configuration, index, values, error) -> dict:
+    row = base_row(spec, configuration, index, values)
+    row.update(success=False, collided=False, error=f"{type(error).__name__}: {error}")
+    return row
+
+
+def is_success(criteria, *, collided, final_position_error_m,
+               max_position_error_after_transient_m) -> bool:
+    """Applies the spec's SuccessCriteria to one flight's numbers."""
+    if criteria.no_collision and collided:
+        return False
+    limit = criteria.max_final_position_error_m
+    if limit is not None and not final_position_error_m <= limit:
+        return False
+    limit = criteria.max_position_error_after_transient_m
+    if limit is not None and not (max_position_error_after_transient_m is not None
+                                  and max_position_error_after_transient_m <= limit):
+        return False
+    return True
+
+
+def metrics_row(spec, scenario, metrics, log) -> dict:
+    """The result columns of a flight from drake_quad.simulation.flight's metrics and log."""
+    after = log.t_s > scenario.simulation.transient_s
+    thrust_magnitude_N = np.abs(log.rotor_thrusts_N)
+    collision = metrics["collision"]
+    final_error = float(metrics["final_position_error_m"])
+    after_error = metrics["max_position_error_after_transient_m"]
+    return {
+        "success": is_success(spec.success, collided=collision is not None,
+                              final_position_error_m=final_error,
+                              max_position_error_after_transient_m=after_error),
+        "error": None,
+        "collided": collision is not None,
+        "collision_obstacle": None if collision is None else collision["obstacle"],
+        "collision_time_s": None if collision is None else float(collision["time_s"]),
+        "final_position_error_m": final_error,
+        "max_position_error_m": float(metrics["max_position_error_m"]),
+        "max_position_error_after_transient_m": after_error,
+        "max_attitude_error_after_transient": metrics["max_attitude_error_after_transient"],
+        "peak_rotor_thrust_N": float(thrust_magnitude_N.max()),
+        "peak_rotor_thrust_after_transient_N": (float(thrust_magnitude_N[after].max())
+                                                if after.any() else None),
+        "min_clearance_m": float(metrics["min_clearance_m"]),
+        "pulse_peak_error_m": [p["peak_position_error_m"] for p in metrics["pulses"]],
+        "pulse_recovery_s": [p["recovery_s"] for p in metrics["pulses"]],
+        "recovery_threshold_m": float(scenario.simulation.recovery_threshold_m),
+        "sim_duration_s": float(metrics["sim_duration_s"]),
+        "wall_time_s": float(metrics["wall_time_s"]),
+    }
+
+
+def fly_single(spec, configuration, index) -> dict:
+    """Flies one flight in its own Diagram and returns its row (an error row if it raises)."""
+    from drake_quad.simulation.flight import fly
+
+    values = {}
+    try:
+        scenario, controller_vehicle, values = flight_scenario(spec, configuration, index)
+        world, plan = world_and_plan(scenario)
+        result = fly(scenario, plan=plan, world=world, controller_vehicle=controller_vehicle)
+    except Exception as error:  # noqa: BLE001 - any failure of one flight is that flight's row.
+        return error_row(spec, configuration, index, values, error)
+    row = base_row(spec, configuration, index, values)
+    row.update(metrics_row(spec, scenario, result.metrics, result.log))
+    return row
+
+
+def fly_task(spec, configuration_name: str, indices, *, batched: bool = True) -> dict:
+    """Flies flights `indices` of one configuration; the unit of work the engine sends.
+
+    Returns {"rows": [...], "compute_s": wall time of the whole task in this process (s)}.
+    """
+    start = time.perf_counter()
+    configuration = spec.configuration(configuration_name)
+    rows = [fly_single(spec, configuration, index) for index in indices]
+    return {"rows": rows, "compute_s": time.perf_counter() - start}

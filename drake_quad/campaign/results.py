@@ -1,0 +1,126 @@
+"""A campaign's results: one Parquet row per finished flight, in the folder DIR/flights/.
+
+Each finished task writes its rows as one new Parquet file (written to a temporary name and
+renamed, drake_quad.outputs.files), so a crash or Ctrl-C at any moment leaves only whole files,
+and DIR/flights/ read as a dataset holds every finished flight. Every file carries the spec in
+its schema metadata, so a report needs nothing but the Parquet data.
+
+Columns (SI units; None where a flight has no value):
+  flight_id, configuration, scenario, controller (label), index: what was flown;
+  vary.<key>: each varied value (a number, a list for vectors, or the chosen value);
+  success, error (None, or the message of the exception that stopped the flight), collided,
+  collision_obstacle, collision_time_s (s), final_position_error_m, max_position_error_m,
+  max_position_error_after_transient_m (m), max_attitude_error_after_transient (Psi),
+  peak_rotor_thrust_N, peak_rotor_thrust_after_transient_N (max over rotors and samples of
+  |f_i|, N), min_clearance_m (m), pulse_peak_error_m, pulse_recovery_s (per force pulse),
+  recovery_threshold_m, sim_duration_s (simulated, s), wall_time_s (this flight's share of its
+  Diagram's simulation wall time, s), batch_size (flights in its Diagram), worker (host:pid).
+"""
+
+import json
+import os
+import pathlib
+import uuid
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from drake_quad.outputs.files import atomic_writer
+
+# Sub-folder of the campaign folder that holds the Parquet files.
+FLIGHTS_FOLDER = "flights"
+# Schema metadata key holding the spec as JSON.
+SPEC_METADATA_KEY = b"drake_quad.campaign_spec"
+# Prefix of the varied-value columns.
+VARY_PREFIX = "vary."
+
+_FLOAT = pa.float64()
+_FLOAT_LIST = pa.list_(pa.float64())
+METRIC_FIELDS = (
+    ("flight_id", pa.string()), ("configuration", pa.string()), ("scenario", pa.string()),
+    ("controller", pa.string()), ("index", pa.int64()),
+    ("success", pa.bool_()), ("error", pa.string()), ("collided", pa.bool_()),
+    ("collision_obstacle", pa.string()), ("collision_time_s", _FLOAT),
+    ("final_position_error_m", _FLOAT), ("max_position_error_m", _FLOAT),
+    ("max_position_error_after_transient_m", _FLOAT),
+    ("max_attitude_error_after_transient", _FLOAT),
+    ("peak_rotor_thrust_N", _FLOAT), ("peak_rotor_thrust_after_transient_N", _FLOAT),
+    ("min_clearance_m", _FLOAT), ("pulse_peak_error_m", _FLOAT_LIST),
+    ("pulse_recovery_s", _FLOAT_LIST), ("recovery_threshold_m", _FLOAT),
+    ("sim_duration_s", _FLOAT), ("wall_time_s", _FLOAT), ("batch_size", pa.int64()),
+    ("worker", pa.string()),
+)
+METRIC_COLUMNS = tuple(name for name, _ in METRIC_FIELDS)
+
+
+def _vary_type(distribution, base):
+    if distribution.kind == "choice":
+        values = distribution.params
+        if all(isinstance(v, bool) for v in values):
+            return pa.bool_()
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            return _FLOAT
+        if all(isinstance(v, list) for v in values):
+            return _FLOAT_LIST
+        return pa.string()
+    return _FLOAT_LIST if isinstance(base, list) else _FLOAT
+
+
+def results_schema(spec) -> pa.Schema:
+    """The Parquet schema of a campaign's rows (metrics, then one column per varied key)."""
+    from drake_quad.campaign.spec import configured_scenario, get_key
+
+    first = spec.configurations()[0]
+    scenario = configured_scenario(spec, first)
+    fields = [pa.field(name, kind) for name, kind in METRIC_FIELDS]
+    fields += [pa.field(VARY_PREFIX + d.key, _vary_type(d, get_key(scenario, d.key)))
+               for d in spec.vary]
+    metadata = {SPEC_METADATA_KEY: json.dumps(spec.to_dict()).encode()}
+    return pa.schema(fields, metadata=metadata)
+
+
+def _cell(value, kind):
+    if value is None:
+        return None
+    if kind == pa.string() and not isinstance(value, str):
+        return json.dumps(value)
+    return value
+
+
+def append_rows(out_dir, schema: pa.Schema, rows: list) -> pathlib.Path | None:
+    """Writes rows (dicts with the schema's columns) as one new file of DIR/flights/."""
+    if not rows:
+        return None
+    columns = {f.name: [_cell(row.get(f.name), f.type) for row in rows] for f in schema}
+    table = pa.Table.from_pydict(columns, schema=schema)
+    folder = pathlib.Path(out_dir) / FLIGHTS_FOLDER
+    path = folder / f"part-{os.getpid()}-{uuid.uuid4().hex}.parquet"
+    with atomic_writer(path, binary=True) as f:
+        pq.write_table(table, f)
+    return path
+
+
+def _files(out_dir):
+    folder = pathlib.Path(out_dir) / FLIGHTS_FOLDER
+    return sorted(folder.glob("part-*.parquet")) if folder.is_dir() else []
+
+
+def read_results(out_dir) -> pa.Table | None:
+    """Every finished flight of a campaign folder as one table (None when there is none)."""
+    files = _files(out_dir)
+    if not files:
+        return None
+    return pa.concat_tables([pq.read_table(path) for path in files], promote_options="default")
+
+
+def finished_flight_ids(out_dir) -> set:
+    files = _files(out_dir)
+    ids = set()
+    for path in files:
+        ids.update(pq.read_table(path, columns=["flight_id"]).column("flight_id").to_pylist())
+    return ids
+
+
+def spec_data_of(table: pa.Table) -> dict:
+    """The spec (as plain data) stored in a results table's metadata."""
+    return json.loads(table.schema.metadata[SPEC_METADATA_KEY])

@@ -1,0 +1,579 @@
+"""Campaign specs: which scenarios and controllers fly, how many flights, what varies per flight.
+
+A spec is YAML (every key below; unknown keys are errors that name their path):
+
+    name: seed_case1_sweep          # used in titles and in the results' metadata
+    scenario: seed_case1            # a bundled name or a file (relative to the spec), or a list
+    controllers:                    # names, or mappings {name, estimate_forces, label, set}
+      - se3
+      - {name: se3, estimate_forces: true}
+    flights: 1000                   # flights per configuration (scenario x controller)
+    seed: 0                         # seed of every random draw
+    vary:                           # dotted scenario key -> distribution, drawn per flight
+      initial_perturbation.position_m: {uniform_ball: 0.5}
+      initial_perturbation.euler_zxy_rad: {uniform: [-0.5236, 0.5236]}
+      plant.mass_kg: {scale_uniform: [0.8, 1.2]}
+    success: {max_final_position_error_m: 0.1}
+    flight_duration_s: 20.0         # optional: overrides every scenario's duration (s)
+    batch_size: 16                  # flights sharing one plan fly this many per Diagram
+
+Keys under `vary` are dotted paths into drake_quad.simulation.scenario.Scenario
+(`initial_perturbation.position_m`, `gains.k_p`, `forces[0].force_W_N`, ...). Keys that start
+with `plant.` are fields of the plant's VehicleParams only: the controller keeps the scenario's
+vehicle, which is how model mismatch is flown.
+
+Distributions (drawn in the order the keys are written):
+  {uniform: [lo, hi]}        uniform in [lo, hi); for a vector key lo and hi are numbers (the
+                             same range for every component) or lists (one range per component)
+  {normal: [mean, std]}      normal; per component like uniform
+  {scale_uniform: [lo, hi]}  the base value times one factor uniform in [lo, hi) (for a vector,
+                             one factor for all its components)
+  {choice: [v1, v2, ...]}    one of the values, each with equal probability
+  {uniform_ball: radius}     a 3-vector uniform in the ball of that radius (vector keys only)
+
+Reproducibility: flight `index` of every configuration draws from
+`numpy.random.default_rng([seed, index])`, so a flight's parameters follow from (seed,
+configuration, index) alone (the configuration supplies the base values), any flight can be
+flown again on its own, and every configuration flies the same random cases (differences
+between controllers are not sampling noise).
+"""
+
+import copy
+import dataclasses
+import json
+import math
+import pathlib
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from drake_quad.errors import CampaignSpecError, ScenarioError
+from drake_quad.resources import bundled_path
+
+# Distribution names and how many parameters each takes.
+DISTRIBUTIONS = ("uniform", "normal", "scale_uniform", "choice", "uniform_ball")
+# Prefix of the keys that vary the plant's vehicle only (model mismatch).
+PLANT_PREFIX = "plant."
+# Scenario keys whose variation changes the plan: such flights cannot share one Diagram.
+PLAN_KEYS = ("world", "start", "goal", "planner")
+_KEY_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
+@dataclass
+class SuccessCriteria:
+    """When a flight counts as a success."""
+
+    # The flight may not hit a box, the floor or the bounds.
+    no_collision: bool = True
+    # Largest distance from the goal at the end of the flight (m); None: not checked.
+    max_final_position_error_m: float | None = 0.1
+    # Largest tracking error |p_WB - p_WD| after the scenario's transient (m); None: not checked.
+    max_position_error_after_transient_m: float | None = None
+
+
+@dataclass
+class ControllerSpec:
+    """One controller configuration."""
+
+    # Controller name (drake_quad.control.registry.CONTROLLERS).
+    name: str
+    # Estimate the external force and cancel it (se3 only; Scenario.estimate_forces).
+    estimate_forces: bool = False
+    # Name in tables and flight ids; default: the name, with "_estimator" when estimating.
+    label: str = ""
+    # Dotted scenario keys set for this configuration before the variations (e.g. gains).
+    set: dict = field(default_factory=dict)
+
+
+@dataclass
+class Distribution:
+    """One `vary` entry: a dotted key and the distribution of its value."""
+
+    # The dotted scenario key (or plant.<VehicleParams field>).
+    key: str
+    # One of DISTRIBUTIONS.
+    kind: str
+    # uniform/normal/scale_uniform: [a, b] (numbers or per-component lists); choice: the
+    # values; uniform_ball: [radius] (m or the key's unit).
+    params: list
+
+    def sample(self, rng, base):
+        """Draws one value for a key whose configured value is `base`."""
+        if self.kind == "choice":
+            return copy.deepcopy(self.params[int(rng.integers(len(self.params)))])
+        if self.kind == "uniform_ball":
+            # Uniform in the ball: an isotropic direction (normalized standard normal) and
+            # radius R u^(1/3), since the volume inside radius r grows as r^3.
+            direction = rng.standard_normal(3)
+            direction /= np.linalg.norm(direction)
+            radius = self.params[0] * rng.random() ** (1.0 / 3.0)
+            return [float(v) for v in radius * direction]
+        a, b = self.params
+        if self.kind == "scale_uniform":
+            factor = float(rng.uniform(a, b))
+            if isinstance(base, list):
+                return [float(v) * factor for v in base]
+            return float(base) * factor
+        draw = rng.uniform if self.kind == "uniform" else rng.normal
+        if isinstance(base, list):
+            return [float(v) for v in draw(np.asarray(a, dtype=float), np.asarray(b, dtype=float),
+                                           len(base))]
+        return float(draw(a, b))
+
+
+@dataclass
+class Configuration:
+    """A scenario flown by one controller configuration."""
+
+    # "<scenario name>/<controller label>": the configuration's name in results and flight ids.
+    name: str
+    # The scenario as given in the spec (bundled name or absolute path).
+    scenario_ref: str
+    scenario_name: str
+    controller: ControllerSpec
+
+
+@dataclass
+class CampaignSpec:
+    """A validated campaign (see the module docstring for the YAML keys)."""
+
+    name: str
+    # Bundled scenario names or absolute scenario paths.
+    scenarios: list
+    controllers: list
+    # Flights per configuration.
+    flights: int
+    seed: int
+    # In the order they are drawn.
+    vary: list
+    success: SuccessCriteria = field(default_factory=SuccessCriteria)
+    # Simulated time of every flight (s); None: each scenario's.
+    flight_duration_s: float | None = None
+    # Flights per Diagram when the flights of a configuration share one plan.
+    batch_size: int = 16
+    # Where the spec was read from ("" when built in code).
+    source: str = ""
+
+    def configurations(self) -> list:
+        """Every scenario x controller, scenario-major, in the spec's order."""
+        configs = []
+        for ref in self.scenarios:
+            scenario_name = scenario_display_name(ref)
+            for controller in self.controllers:
+                configs.append(Configuration(name=f"{scenario_name}/{controller.label}",
+                                             scenario_ref=ref, scenario_name=scenario_name,
+                                             controller=controller))
+        return configs
+
+    def configuration(self, name: str) -> Configuration:
+        for config in self.configurations():
+            if config.name == name:
+                return config
+        raise CampaignSpecError(f"campaign {self.name!r} has no configuration {name!r}; it has "
+                                + ", ".join(c.name for c in self.configurations()))
+
+    def varies_plan(self) -> bool:
+        """True when a varied key changes the plan (its flights cannot share one Diagram)."""
+        return any(_root(d.key) in PLAN_KEYS for d in self.vary)
+
+    def to_dict(self) -> dict:
+        """The spec as plain data (what DIR/campaign.json holds; load with spec_from_dict)."""
+        return {
+            "name": self.name, "scenario": list(self.scenarios),
+            "controllers": [dataclasses.asdict(c) for c in self.controllers],
+            "flights": self.flights, "seed": self.seed,
+            "vary": {d.key: {d.kind: (d.params[0] if d.kind == "uniform_ball" else d.params)}
+                     for d in self.vary},
+            "success": dataclasses.asdict(self.success),
+            "flight_duration_s": self.flight_duration_s, "batch_size": self.batch_size,
+        }
+
+
+def configuration_names(spec_data: dict) -> list:
+    """The configuration names of a spec given as plain data (CampaignSpec.to_dict()), without
+    reading any scenario file."""
+    return [f"{scenario_display_name(ref)}/{controller['label']}"
+            for ref in spec_data["scenario"] for controller in spec_data["controllers"]]
+
+
+def flight_id(configuration_name: str, index: int) -> str:
+    """The id of flight `index` of a configuration: "<scenario>/<controller label>/<index>"."""
+    return f"{configuration_name}/{index}"
+
+
+def parse_flight_id(text: str) -> tuple:
+    """(configuration name, index) of a flight id."""
+    configuration, _, index = text.rpartition("/")
+    if not configuration or not index.isdigit():
+        raise CampaignSpecError(f"--flight {text!r} is not a flight id "
+                                "(<scenario>/<controller>/<index>, e.g. seed_case1/se3/17)")
+    return configuration, int(index)
+
+
+def scenario_display_name(ref: str) -> str:
+    return pathlib.Path(ref).stem
+
+
+def resolve_scenario_path(ref: str) -> pathlib.Path:
+    """The scenario file of a spec entry: an absolute path, or a bundled name."""
+    path = pathlib.Path(ref)
+    if path.is_absolute():
+        return path
+    bundled = bundled_path(ref)
+    if bundled is None:
+        raise CampaignSpecError(f"scenario {ref!r} is neither a file nor a bundled scenario")
+    return bundled
+
+
+# ---------------------------------------------------------------------------------------------
+# Dotted keys
+
+
+def _root(key: str) -> str:
+    return re.split(r"[.\[]", key, maxsplit=1)[0]
+
+
+def _parts(key: str):
+    """[(name, [indices...]), ...] of a dotted key like forces[0].force_W_N."""
+    parts = []
+    for text in key.split("."):
+        match = _KEY_PART.match(text)
+        if match is None:
+            return None
+        parts.append((match.group(1), [int(i) for i in re.findall(r"\d+", match.group(2))]))
+    return parts
+
+
+def _walk(obj, parts, key, create_value=None):
+    """Returns the value at `parts`, or sets it to `create_value` when given (not None)."""
+    for depth, (name, indices) in enumerate(parts):
+        last = depth == len(parts) - 1
+        if not dataclasses.is_dataclass(obj) or name not in {f.name for f in dataclasses.fields(obj)}:
+            known = (", ".join(f.name for f in dataclasses.fields(obj))
+                     if dataclasses.is_dataclass(obj) else "none")
+            raise KeyError(f"'{name}' is not a field here (fields: {known})")
+        if last and not indices and create_value is not None:
+            setattr(obj, name, create_value)
+            return create_value
+        value = getattr(obj, name)
+        for i, index in enumerate(indices):
+            if not isinstance(value, list) or index >= len(value):
+                raise KeyError(f"'{name}' has no entry [{index}]")
+            if last and i == len(indices) - 1 and create_value is not None:
+                value[index] = create_value
+                return create_value
+            value = value[index]
+        obj = value
+    return obj
+
+
+def get_key(scenario, key: str):
+    """The value of a dotted scenario key (plant.<field>: the scenario's vehicle)."""
+    target, rest = _target(scenario, key)
+    return _walk(target, _parts(rest), key)
+
+
+def _target(scenario, key):
+    if key.startswith(PLANT_PREFIX):
+        return scenario.vehicle, key[len(PLANT_PREFIX):]
+    return scenario, key
+
+
+def set_key(obj, key: str, value):
+    parts = _parts(key)
+    _walk(obj, parts, key, create_value=value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def _fail(source, message):
+    raise CampaignSpecError(f"{source}: {message}")
+
+
+def _number(source, where, value, *, integer=False):
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+        _fail(source, f"'{where}' must be {'an integer' if integer else 'a number'}, got {value!r}")
+    if not integer and not math.isfinite(value):
+        _fail(source, f"'{where}' must be finite, got {value!r}")
+    return value
+
+
+def _check_mapping(source, where, data, known):
+    if not isinstance(data, dict):
+        _fail(source, f"'{where}' must be a mapping, got {data!r}")
+    for key in data:
+        if key not in known:
+            path = f"{where}.{key}" if where else str(key)
+            _fail(source, f"unknown key '{path}' (known keys here: {', '.join(sorted(known))})")
+
+
+def _parse_controller(source, where, data):
+    from drake_quad.control.registry import CONTROLLERS
+
+    if isinstance(data, str):
+        data = {"name": data}
+    known = {f.name for f in dataclasses.fields(ControllerSpec)}
+    _check_mapping(source, where, data, known)
+    if "name" not in data:
+        _fail(source, f"'{where}.name' (a controller name) is required")
+    name = data["name"]
+    if name not in CONTROLLERS:
+        _fail(source, f"'{where}.name' is {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    estimate = data.get("estimate_forces", False)
+    if not isinstance(estimate, bool):
+        _fail(source, f"'{where}.estimate_forces' must be true or false, got {estimate!r}")
+    if estimate and name != "se3":
+        _fail(source, f"'{where}.estimate_forces' is true, but the force estimate feeds only "
+                      f"the se3 controller, not {name!r}")
+    label = data.get("label") or (name + ("_estimator" if estimate else ""))
+    if not isinstance(label, str) or "/" in label:
+        _fail(source, f"'{where}.label' must be a string without '/', got {label!r}")
+    overrides = data.get("set") or {}
+    if not isinstance(overrides, dict):
+        _fail(source, f"'{where}.set' must map dotted scenario keys to values, got {overrides!r}")
+    return ControllerSpec(name=name, estimate_forces=estimate, label=label, set=dict(overrides))
+
+
+def _parse_distribution(source, key, data):
+    where = f"vary.{key}"
+    if not isinstance(data, dict) or len(data) != 1:
+        _fail(source, f"'{where}' must be one distribution, e.g. {{uniform: [lo, hi]}}; got "
+                      f"{data!r}")
+    ((kind, params),) = data.items()
+    if kind not in DISTRIBUTIONS:
+        _fail(source, f"unknown key '{where}.{kind}' (known distributions: "
+                      f"{', '.join(DISTRIBUTIONS)})")
+    where = f"{where}.{kind}"
+    if kind == "uniform_ball":
+        radius = _number(source, where, params)
+        if radius < 0:
+            _fail(source, f"'{where}' (the radius) must be >= 0, got {radius!r}")
+        return Distribution(key=key, kind=kind, params=[float(radius)])
+    if not isinstance(params, list) or not params:
+        _fail(source, f"'{where}' is empty; it needs "
+                      + ("at least one value" if kind == "choice" else "two entries [a, b]"))
+    if kind == "choice":
+        return Distribution(key=key, kind=kind, params=list(params))
+    if len(params) != 2:
+        _fail(source, f"'{where}' must have two entries [a, b], got {params!r}")
+    a, b = params
+    if isinstance(a, list) != isinstance(b, list) or (isinstance(a, list) and len(a) != len(b)):
+        _fail(source, f"'{where}' entries must both be numbers or lists of one length, "
+                      f"got {params!r}")
+    pairs = list(zip(a, b)) if isinstance(a, list) else [(a, b)]
+    for i, (lo, hi) in enumerate(pairs):
+        _number(source, f"{where}[0]", lo)
+        _number(source, f"{where}[1]", hi)
+        if kind == "normal" and hi < 0:
+            _fail(source, f"'{where}': the standard deviation must be >= 0, got {hi!r}")
+        if kind != "normal" and lo > hi:
+            _fail(source, f"'{where}': lo ({lo!r}) > hi ({hi!r})")
+    if kind == "scale_uniform" and isinstance(a, list):
+        _fail(source, f"'{where}' takes two numbers (one factor), got {params!r}")
+    return Distribution(key=key, kind=kind, params=[a, b])
+
+
+def _check_key_applies(source, where, scenario, key, value_sample=None, *, distribution=None):
+    """The key exists in the scenario, and a vector distribution matches its length."""
+    if _parts(key[len(PLANT_PREFIX):] if key.startswith(PLANT_PREFIX) else key) is None:
+        _fail(source, f"'{where}' is not a dotted key (e.g. gains.k_p, forces[0].force_W_N)")
+    try:
+        base = get_key(scenario, key)
+    except KeyError as e:
+        _fail(source, f"'{where}': {e.args[0]}")
+    if dataclasses.is_dataclass(base):
+        _fail(source, f"'{where}' names a group of settings; vary one of its fields")
+    if distribution is None:
+        return
+    d = distribution
+    vector = isinstance(base, list)
+    if d.kind == "uniform_ball" and not (vector and len(base) == 3):
+        _fail(source, f"'{where}.uniform_ball' needs a 3-vector key; {key} is {base!r}")
+    if d.kind in ("uniform", "normal") and isinstance(d.params[0], list):
+        if not vector or len(base) != len(d.params[0]):
+            _fail(source, f"'{where}.{d.kind}' has {len(d.params[0])} components per entry, but "
+                          f"{key} is {base!r}")
+    if d.kind in ("uniform", "normal", "scale_uniform", "uniform_ball") and not (
+            vector or isinstance(base, (int, float)) or base is None and d.kind != "scale_uniform"):
+        _fail(source, f"'{where}.{d.kind}' needs a numeric key; {key} is {base!r}")
+
+
+def _scenario_ref(source, where, ref, spec_dir):
+    if not isinstance(ref, str) or not ref:
+        _fail(source, f"'{where}' must be a scenario name or file, got {ref!r}")
+    path = pathlib.Path(ref)
+    candidate = path if path.is_absolute() else spec_dir / path
+    if candidate.is_file():
+        return str(candidate.resolve())
+    if bundled_path(ref) is not None and not path.is_absolute():
+        return ref
+    _fail(source, f"'{where}' names {ref!r}: no such file (next to the spec) and no bundled "
+                  "scenario of that name")
+
+
+def spec_from_dict(data, *, source="campaign spec", spec_dir=pathlib.Path(".")) -> CampaignSpec:
+    """Validates plain data (a loaded YAML document) into a CampaignSpec.
+
+    Raises:
+      CampaignSpecError: naming `source` and the key that is wrong.
+    """
+    from drake_quad.simulation.scenario import load_scenario
+
+    known = {"name", "scenario", "controllers", "flights", "seed", "vary", "success",
+             "flight_duration_s", "batch_size"}
+    _check_mapping(source, "", data, known)
+    for key in ("scenario", "controllers", "flights"):
+        if key not in data:
+            _fail(source, f"the key '{key}' is required")
+    name = data.get("name") or pathlib.Path(source).stem
+    if not isinstance(name, str):
+        _fail(source, f"'name' must be a string, got {name!r}")
+    refs = data["scenario"] if isinstance(data["scenario"], list) else [data["scenario"]]
+    if not refs:
+        _fail(source, "'scenario' is an empty list")
+    where = "scenario" if not isinstance(data["scenario"], list) else "scenario[{}]"
+    scenarios = [_scenario_ref(source, where.format(i), ref, spec_dir) for i, ref in enumerate(refs)]
+    controllers_data = data["controllers"]
+    if not isinstance(controllers_data, list) or not controllers_data:
+        _fail(source, f"'controllers' must be a non-empty list, got {controllers_data!r}")
+    controllers = [_parse_controller(source, f"controllers[{i}]", c)
+                   for i, c in enumerate(controllers_data)]
+    labels = [c.label for c in controllers]
+    if len(set(labels)) != len(labels):
+        _fail(source, f"'controllers' repeats a label: {labels}; give each a distinct 'label'")
+    flights = _number(source, "flights", data["flights"], integer=True)
+    if flights < 1:
+        _fail(source, f"'flights' must be >= 1, got {flights}")
+    seed = _number(source, "seed", data.get("seed", 0), integer=True)
+    if seed < 0:
+        _fail(source, f"'seed' must be >= 0, got {seed}")
+    vary_data = data.get("vary") or {}
+    if not isinstance(vary_data, dict):
+        _fail(source, f"'vary' must map dotted scenario keys to distributions, got {vary_data!r}")
+    vary = [_parse_distribution(source, str(key), value) for key, value in vary_data.items()]
+    success_data = data.get("success") or {}
+    _check_mapping(source, "success", success_data,
+                   {f.name for f in dataclasses.fields(SuccessCriteria)})
+    success = SuccessCriteria(**success_data)
+    if not isinstance(success.no_collision, bool):
+        _fail(source, f"'success.no_collision' must be true or false, got {success.no_collision!r}")
+    for key in ("max_final_position_error_m", "max_position_error_after_transient_m"):
+        value = getattr(success, key)
+        if value is not None and _number(source, f"success.{key}", value) < 0:
+            _fail(source, f"'success.{key}' must be >= 0, got {value!r}")
+    duration = data.get("flight_duration_s")
+    if duration is not None and not _number(source, "flight_duration_s", duration) > 0:
+        _fail(source, f"'flight_duration_s' must be > 0, got {duration!r}")
+    batch_size = _number(source, "batch_size", data.get("batch_size", 16), integer=True)
+    if batch_size < 1:
+        _fail(source, f"'batch_size' must be >= 1, got {batch_size}")
+    spec = CampaignSpec(name=name, scenarios=scenarios, controllers=controllers, flights=flights,
+                        seed=seed, vary=vary, success=success, flight_duration_s=duration,
+                        batch_size=batch_size, source=str(source))
+
+    # Every key must exist in every scenario, and the first flight's parameters must give a
+    # valid scenario: a typo fails here, before any flight.
+    for ref in scenarios:
+        try:
+            scenario = load_scenario(resolve_scenario_path(ref))
+        except ScenarioError as e:
+            _fail(source, f"scenario {ref!r}: {e}")
+        for i, controller in enumerate(controllers):
+            for key in controller.set:
+                _check_key_applies(source, f"controllers[{i}].set.{key}", scenario, key)
+        for d in vary:
+            _check_key_applies(source, f"vary.{d.key}", scenario, d.key, distribution=d)
+    for config in spec.configurations():
+        try:
+            flight_scenario(spec, config, 0)
+        except (ScenarioError, ValueError, TypeError) as e:
+            _fail(source, f"configuration {config.name}: the first flight's scenario is invalid: "
+                          f"{e}")
+    return spec
+
+
+def load_campaign_spec(path) -> CampaignSpec:
+    """Loads and validates a campaign spec file (see the module docstring).
+
+    Raises:
+      CampaignSpecError: unreadable file, YAML syntax error (with its line), unknown key (with
+        its path), empty distribution, lo > hi, unknown controller, flights < 1, ...
+    """
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise CampaignSpecError(f"{path}: cannot read file: {e.strerror or e}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        raise CampaignSpecError(f"{path}: {where}YAML syntax error: "
+                                f"{getattr(e, 'problem', None) or e}") from None
+    if data is None:
+        raise CampaignSpecError(f"{path}: the file is empty")
+    return spec_from_dict(data, source=str(path), spec_dir=path.parent.resolve())
+
+
+# ---------------------------------------------------------------------------------------------
+# Flights
+
+
+_BASE_CACHE = {}
+
+
+def base_scenario(ref: str):
+    """The scenario file of a spec entry, loaded once per process (callers copy it)."""
+    from drake_quad.simulation.scenario import load_scenario
+
+    if ref not in _BASE_CACHE:
+        _BASE_CACHE[ref] = load_scenario(resolve_scenario_path(ref))
+    return _BASE_CACHE[ref]
+
+
+def flight_values(spec: CampaignSpec, configuration: Configuration, index: int) -> dict:
+    """The varied values of flight `index`: {key: value}, drawn from default_rng([seed, index])."""
+    scenario = configured_scenario(spec, configuration)
+    rng = np.random.default_rng([spec.seed, index])
+    values = {}
+    for d in spec.vary:
+        values[d.key] = d.sample(rng, get_key(scenario, d.key))
+    return values
+
+
+def configured_scenario(spec: CampaignSpec, configuration: Configuration):
+    """The configuration's scenario before the variations: controller, estimator, `set` keys."""
+    scenario = copy.deepcopy(base_scenario(configuration.scenario_ref))
+    controller = configuration.controller
+    scenario.controller = controller.name
+    scenario.estimate_forces = controller.estimate_forces
+    for key, value in controller.set.items():
+        target, rest = _target(scenario, key)
+        set_key(target, rest, copy.deepcopy(value))
+    if spec.flight_duration_s is not None:
+        scenario.simulation.duration_s = spec.flight_duration_s
+    return scenario
+
+
+def flight_scenario(spec: CampaignSpec, configuration: Configuration, index: int):
+    """(Scenario the plant flies, VehicleParams the controller believes in, varied values).
+
+    Keys under `plant.` change only the plant's copy of the vehicle.
+    """
+    scenario = configured_scenario(spec, configuration)
+    values = flight_values(spec, configuration, index)
+    for key, value in values.items():
+        if not key.startswith(PLANT_PREFIX):
+            set_key(scenario, key, copy.deepcopy(value))
+    controller_vehicle = copy.deepcopy(scenario.vehicle)
+    for key, value in values.items():
+        if key.startswith(PLANT_PREFIX):
+            set_key(scenario.vehicle, key[len(PLANT_PREFIX):], copy.deepcopy(value))
+    scenario.vehicle.validate()
+    scenario.validate(source=f"{configuration.name} flight {index}")
+    return scenario, controller_vehicle, values

@@ -1,0 +1,127 @@
+"""The `drake-quad campaign`, `drake-quad campaign-report` and `fly --from-campaign` commands.
+
+  drake-quad campaign SPEC --out DIR [--workers N] [--scheduler tcp://HOST:8786]
+  drake-quad campaign-report DIR
+  drake-quad fly --from-campaign DIR --flight ID
+"""
+
+import sys
+import time
+
+# Seconds between progress-bar redraws.
+PROGRESS_PERIOD_S = 0.2
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal: flights done, failures, rate, ETA."""
+
+    def __init__(self, stream=sys.stderr, *, width: int = 30):
+        self._stream = stream
+        self._width = width
+        self._start = time.perf_counter()
+        self._first_done = None
+        self._last_draw = 0.0
+
+    def __call__(self, done: int, failed: int, total: int):
+        now = time.perf_counter()
+        if self._first_done is None:
+            self._first_done = done
+        if now - self._last_draw < PROGRESS_PERIOD_S and done < total:
+            return
+        self._last_draw = now
+        elapsed = now - self._start
+        new = done - self._first_done
+        rate = new / elapsed if elapsed > 0 else 0.0
+        eta = f"{(total - done) / rate:.0f} s" if rate > 0 else "?"
+        filled = int(self._width * done / total) if total else self._width
+        bar = "#" * filled + "-" * (self._width - filled)
+        self._stream.write(f"\r  [{bar}] {done}/{total} flights, {failed} failed, "
+                           f"{rate:.1f} flights/s, ETA {eta}   ")
+        self._stream.flush()
+
+    def close(self):
+        self._stream.write("\n")
+        self._stream.flush()
+
+
+def _positive_int(flag, value):
+    from drake_quad.errors import InputError
+    if value is not None and value < 1:
+        raise InputError(f"{flag} must be >= 1, got {value}")
+
+
+def cmd_campaign(args):
+    from drake_quad.campaign.engine import as_dict, campaign_summary_line, run_campaign
+    from drake_quad.campaign.report import write_report
+    from drake_quad.campaign.spec import load_campaign_spec
+    from drake_quad.outputs.files import write_json_atomic
+    from drake_quad.resources import resolve_input
+
+    _positive_int("--workers", args.workers)
+    _positive_int("--batch-size", args.batch_size)
+    spec = load_campaign_spec(resolve_input(args.spec))
+    if args.batch_size is not None:
+        spec.batch_size = args.batch_size
+    bar = ProgressBar() if sys.stderr.isatty() else None
+    try:
+        run = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                           progress=bar, batched=not args.no_batch)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{spec.name}: " + campaign_summary_line(run))
+    if run.written_flights or run.skipped_flights:
+        write_json_atomic(f"{args.out}/last_run.json", as_dict(run))
+        paths = write_report(args.out)
+        print(f"wrote {paths['summary']} and {len(paths['plots'])} plots")
+    if run.interrupted:
+        print(f"drake-quad: interrupted; the finished flights are in {args.out}: run the same "
+              "command again to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_campaign_report(args):
+    from drake_quad.campaign.report import write_report
+
+    paths = write_report(args.dir)
+    print(f"wrote {paths['summary']} and {len(paths['plots'])} plots")
+    return 0
+
+
+def campaign_flight(folder, flight):
+    """(Scenario, controller VehicleParams, varied values) of one flight of a campaign folder."""
+    from drake_quad.campaign.engine import load_folder_spec
+    from drake_quad.campaign.spec import flight_scenario, parse_flight_id
+    from drake_quad.errors import CampaignSpecError
+
+    spec = load_folder_spec(folder)
+    configuration_name, index = parse_flight_id(flight)
+    configuration = spec.configuration(configuration_name)
+    if index >= spec.flights:
+        raise CampaignSpecError(f"--flight {flight}: the campaign has {spec.flights} flights per "
+                                f"configuration (indices 0 to {spec.flights - 1})")
+    return flight_scenario(spec, configuration, index)
+
+
+def add_campaign_commands(sub):
+    """Adds `campaign` and `campaign-report` to the drake-quad subparsers."""
+    c = sub.add_parser("campaign", help="fly a Monte Carlo campaign on Dask",
+                       description="Flies every flight of a campaign spec on a Dask cluster, "
+                       "appending each result to DIR/flights/*.parquet as it finishes; a rerun "
+                       "resumes. Writes DIR/summary.md and plots.")
+    c.add_argument("spec", metavar="SPEC", help="campaign spec (YAML)")
+    c.add_argument("--out", required=True, metavar="DIR", help="campaign folder")
+    c.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: the number of cores)")
+    c.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    c.add_argument("--batch-size", type=int, default=None,
+                   help="flights per batched Diagram (default: the spec's)")
+    c.add_argument("--no-batch", action="store_true",
+                   help="fly every flight in its own Diagram")
+    c.set_defaults(func=cmd_campaign)
+
+    r = sub.add_parser("campaign-report", help="rewrite a campaign's summary.md and plots")
+    r.add_argument("dir", metavar="DIR", help="campaign folder")
+    r.set_defaults(func=cmd_campaign_report)
