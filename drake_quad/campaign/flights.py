@@ -70,33 +70,33 @@ def is_success(criteria, *, collided, final_position_error_m,
 
 
 def metrics_row(spec, scenario, metrics, log) -> dict:
-    """The result columns of a flight from drake_quad.simulation.flight's metrics and log."""
+    """The result columns of a flight from its FlightMetrics and (thrust-clipped) FlightLog."""
     after = log.t_s > scenario.simulation.transient_s
     thrust_magnitude_N = np.abs(log.rotor_thrusts_N)
-    collision = metrics["collision"]
-    final_error = float(metrics["final_position_error_m"])
-    after_error = metrics["max_position_error_after_transient_m"]
+    collision = metrics.collision
+    final_error = float(metrics.final_position_error_m)
+    after_error = metrics.max_position_error_after_transient_m
     return {
         "success": is_success(spec.success, collided=collision is not None,
                               final_position_error_m=final_error,
                               max_position_error_after_transient_m=after_error),
         "error": None,
         "collided": collision is not None,
-        "collision_obstacle": None if collision is None else collision["obstacle"],
-        "collision_time_s": None if collision is None else float(collision["time_s"]),
+        "collision_obstacle": None if collision is None else collision.obstacle,
+        "collision_time_s": None if collision is None else float(collision.time_s),
         "final_position_error_m": final_error,
-        "max_position_error_m": float(metrics["max_position_error_m"]),
+        "max_position_error_m": float(metrics.max_position_error_m),
         "max_position_error_after_transient_m": after_error,
-        "max_attitude_error_after_transient": metrics["max_attitude_error_after_transient"],
+        "max_attitude_error_after_transient": metrics.max_attitude_error_after_transient,
         "peak_rotor_thrust_N": float(thrust_magnitude_N.max()),
         "peak_rotor_thrust_after_transient_N": (float(thrust_magnitude_N[after].max())
                                                 if after.any() else None),
-        "min_clearance_m": float(metrics["min_clearance_m"]),
-        "pulse_peak_error_m": [p["peak_position_error_m"] for p in metrics["pulses"]],
-        "pulse_recovery_s": [p["recovery_s"] for p in metrics["pulses"]],
+        "min_clearance_m": float(metrics.min_clearance_m),
+        "pulse_peak_error_m": [p.peak_position_error_m for p in metrics.pulses],
+        "pulse_recovery_s": [p.recovery_s for p in metrics.pulses],
         "recovery_threshold_m": float(scenario.simulation.recovery_threshold_m),
-        "sim_duration_s": float(metrics["sim_duration_s"]),
-        "wall_time_s": float(metrics["wall_time_s"]),
+        "sim_duration_s": float(metrics.sim_duration_s),
+        "wall_time_s": float(metrics.wall_time_s),
     }
 
 
