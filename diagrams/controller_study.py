@@ -1,13 +1,15 @@
-"""Flies every controller on the seed's two cases and a seeded robustness sweep in worker
-processes, writes docs/controller_study.md and docs/controller_study.png, prints the tables and
-the sweep's wall time.
+"""Flies every controller on the seed's two cases and a seeded robustness sweep as two
+campaigns on a Dask LocalCluster (the specs worlds/campaigns/controller_study_seed_cases.yaml
+and controller_study_sweep.yaml, built here from the flags), writes docs/controller_study.md
+and docs/controller_study.png, prints the tables and the sweep's wall time.
 
   python diagrams/controller_study.py [--cases 50] [--workers N] [--out docs] [--seed 0]
                                       [--duration S] [--configurations NAME ...]
-                                      [--vehicle PRESET]
+                                      [--vehicle PRESET] [--campaigns DIR]
 
 With --vehicle the same cases and seeds fly that vehicle preset (drake_quad.vehicle; its rotor
 limits, motor lag and SE(3) gains) and the outputs are controller_study_PRESET.md and .png.
+With --campaigns the two campaign folders are kept there (a rerun resumes).
 """
 
 import argparse
@@ -32,6 +34,8 @@ def main(argv=None):
     parser.add_argument("--cases", type=int, default=50, help="random cases in the sweep")
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: os.cpu_count())")
+    parser.add_argument("--campaigns", type=pathlib.Path, default=None,
+                        help="keep the two campaign folders here (a rerun resumes)")
     parser.add_argument("--out", type=pathlib.Path, default=REPO_ROOT / "docs",
                         help="folder for controller_study.md and .png")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random cases")
@@ -56,7 +60,7 @@ def main(argv=None):
             config.validate()
         except ValueError as error:
             parser.error(str(error))
-        study = run_study(config)
+        study = run_study(config, out_dir=args.campaigns)
         # The tables read the scenario files again (their vehicle), so write them in here.
         markdown = study_markdown(study)
         if args.vehicle is None:

@@ -53,13 +53,12 @@ def _positive_int(flag, value):
 def cmd_campaign(args):
     from drake_quad.campaign.engine import as_dict, campaign_summary_line, run_campaign
     from drake_quad.campaign.report import write_report
-    from drake_quad.campaign.spec import load_campaign_spec
+    from drake_quad.campaign.spec import load_campaign_spec, resolve_spec_path
     from drake_quad.outputs.files import write_json_atomic
-    from drake_quad.resources import resolve_input
 
     _positive_int("--workers", args.workers)
     _positive_int("--batch-size", args.batch_size)
-    spec = load_campaign_spec(resolve_input(args.spec))
+    spec = load_campaign_spec(resolve_spec_path(args.spec))
     if args.batch_size is not None:
         spec.batch_size = args.batch_size
     bar = ProgressBar() if sys.stderr.isatty() else None
@@ -110,7 +109,9 @@ def add_campaign_commands(sub):
                        description="Flies every flight of a campaign spec on a Dask cluster, "
                        "appending each result to DIR/flights/*.parquet as it finishes; a rerun "
                        "resumes. Writes DIR/summary.md and plots.")
-    c.add_argument("spec", metavar="SPEC", help="campaign spec (YAML)")
+    c.add_argument("spec", metavar="SPEC",
+                   help="campaign spec (YAML), or a bundled one: seed_case1_sweep, "
+                   "controller_study_sweep, controller_study_seed_cases")
     c.add_argument("--out", required=True, metavar="DIR", help="campaign folder")
     c.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: the number of cores)")

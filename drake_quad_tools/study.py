@@ -1,5 +1,5 @@
 """The controller study: every controller on the seed's two cases and a
-seeded robustness sweep, flown in worker processes, summarized in a markdown table and a plot.
+seeded robustness sweep, flown as campaigns on Dask, summarized in a markdown table and a plot.
 
 Configurations: the SE(3) controller (Lee, Leok, McClamroch 2010), exact feedback
 linearization, integral backstepping, and the SE(3) controller with its external-force
@@ -14,19 +14,19 @@ estimator (`Scenario.estimate_forces`). Each flies
     keeps the nominal one). A case succeeds when the vehicle hits nothing and ends within the
     goal tolerance (0.1 m) of the goal.
 
-Every flight is independent, so each runs as one task of a `ProcessPoolExecutor`: the task
-carries only a scenario path, a `CasePerturbation` and a configuration name, the worker builds
-its own Diagram (pydrake 1.51 does not free Python LeafSystems, so diagrams are not piled up in
-the parent) and plans each scenario once (cached per worker), and returns a small dict.
-Random cases come from `np.random.default_rng([StudyConfig.seed, case_index])` in the parent,
-and the results are sorted by case and configuration, so every number except the wall times is
-the same on every run, whatever the number of workers or the order in which they finish.
+The study is two campaigns (drake_quad.campaign; their specs ship as
+worlds/campaigns/controller_study_seed_cases.yaml and controller_study_sweep.yaml, and
+`seed_cases_spec_data` / `sweep_spec_data` build the same from a StudyConfig), flown on a Dask
+LocalCluster, each flight in its own Diagram; this module turns their Parquet rows into the
+tables, findings and plot. Sweep case i draws from `np.random.default_rng([seed, i])` in the
+order of the spec's `vary` keys, which is the order `random_case` draws in, so the campaign
+flies exactly the cases `random_case` describes (tests/test_study.py flies both and compares).
+Results are sorted by case and configuration, so every number except the wall times is the
+same on every run, whatever the number of workers or the order in which they finish.
 """
 
-import concurrent.futures
 import dataclasses
 import math
-import multiprocessing
 import os
 import pathlib
 import textwrap
@@ -40,10 +40,6 @@ from drake_quad.resources import bundled_path
 
 SEED_CASE1_PATH = bundled_path("seed_case1.yaml")
 SEED_CASE2_PATH = bundled_path("seed_case2.yaml")
-
-# Workers start fresh ("spawn") instead of forking a parent that has already loaded pydrake:
-# a fork copies whatever Drake and the BLAS library hold (threads, locks) in an unknown state.
-PROCESS_START_METHOD = "spawn"
 
 # Result keys that hold wall-clock times; they vary between runs, everything else does not.
 WALL_TIME_KEYS = ("wall_time_s", "task_wall_time_s")
@@ -356,38 +352,9 @@ def run_task(task: FlightTask) -> dict:
     return record
 
 
-def _init_worker():
-    # One BLAS thread per worker: the pool already uses every core.
-    try:
-        from threadpoolctl import threadpool_limits
-        threadpool_limits(limits=1)
-    except ImportError:
-        pass
-
-
 def run_serial(tasks) -> list:
-    """Flies the tasks one after another in this process (the reference for run_parallel)."""
+    """Flies the tasks one after another in this process (the reference for run_study)."""
     return [run_task(task) for task in tasks]
-
-
-def run_parallel(tasks, *, workers: int, executor=None) -> list:
-    """Flies the tasks in worker processes, one flight per task, results in task order.
-
-    Args:
-      workers: number of processes (ignored when `executor` is given).
-      executor: an open ProcessPoolExecutor to reuse (its workers keep their cached plans).
-    """
-    tasks = list(tasks)
-    if executor is not None:
-        return list(executor.map(run_task, tasks, chunksize=1))
-    with _make_executor(workers) as pool:
-        return list(pool.map(run_task, tasks, chunksize=1))
-
-
-def _make_executor(workers: int):
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context(PROCESS_START_METHOD),
-        initializer=_init_worker)
 
 
 def seed_case_tasks(config: StudyConfig) -> list:
@@ -416,6 +383,90 @@ def sort_results(results, configurations) -> list:
                                           config_order[r["configuration"]]))
 
 
+# ---------------------------------------------------------------------------------------------
+# The study as two campaigns (drake_quad.campaign): the seed cases and the sweep.
+
+
+def _controllers_data(config: StudyConfig) -> list:
+    controllers = []
+    for name in config.configurations:
+        c = CONFIGURATIONS[name]
+        entry = {"name": c.controller, "label": name}
+        if c.estimate_forces:
+            entry["estimate_forces"] = True
+        if c.integral_pole_per_s is not None:
+            entry["set"] = {"feedback_linearization_gains.position_integral_pole_per_s":
+                            c.integral_pole_per_s}
+        controllers.append(entry)
+    return controllers
+
+
+def _success_data(config: StudyConfig) -> dict:
+    return {"no_collision": True, "max_final_position_error_m": config.goal_tolerance_m}
+
+
+def seed_cases_spec_data(config: StudyConfig) -> dict:
+    """The campaign of the seed cases: every configuration once on each case, as written."""
+    data = {"name": "controller_study_seed_cases",
+            "scenario": [str(pathlib.Path(config.case1_path).resolve()),
+                         str(pathlib.Path(config.case2_path).resolve())],
+            "controllers": _controllers_data(config), "flights": 1, "seed": config.seed,
+            "success": _success_data(config)}
+    if config.duration_s is not None:
+        data["flight_duration_s"] = config.duration_s
+    return data
+
+
+def sweep_spec_data(config: StudyConfig) -> dict:
+    """The campaign of the sweep: its `vary` draws, key by key, what random_case draws."""
+    euler, rates = config.euler_offset_max_rad, config.body_rate_max_rad_s
+    data = {"name": "controller_study_sweep",
+            "scenario": str(pathlib.Path(config.case1_path).resolve()),
+            "controllers": _controllers_data(config), "flights": max(config.cases, 1),
+            "seed": config.seed,
+            "vary": {
+                "initial_perturbation.position_m": {"uniform_ball": config.position_offset_radius_m},
+                "initial_perturbation.euler_zxy_rad": {"uniform": [-euler, euler]},
+                "initial_perturbation.body_rates_rad_s": {"uniform": [-rates, rates]},
+                "plant.mass_kg": {"scale_uniform": [1.0 - config.mass_mismatch,
+                                                    1.0 + config.mass_mismatch]},
+                "plant.inertia_kg_m2": {"scale_uniform": [1.0 - config.inertia_mismatch,
+                                                          1.0 + config.inertia_mismatch]},
+            },
+            "success": _success_data(config)}
+    if config.duration_s is not None:
+        data["flight_duration_s"] = config.duration_s
+    return data
+
+
+def records_from_rows(rows, case_names) -> list:
+    """The study's per-flight dicts (run_task's keys) from campaign result rows.
+
+    Args:
+      case_names: scenario name (the rows' `scenario`) -> the study's case name; a sweep row
+        keeps its flight index as the case index, a seed case's is 0.
+    """
+    records = []
+    for r in rows:
+        case = case_names[r["scenario"]]
+        records.append({
+            "case": case, "case_index": r["index"] if case == SWEEP_CASE_NAME else 0,
+            "configuration": r["controller"], "failure": r["error"],
+            "recovery_threshold_m": r["recovery_threshold_m"], "collided": bool(r["collided"]),
+            "collision_obstacle": r["collision_obstacle"],
+            "collision_time_s": r["collision_time_s"],
+            "final_position_error_m": r["final_position_error_m"],
+            "reached_goal": bool(r["success"]), "success": bool(r["success"]),
+            "max_position_error_after_transient_m": r["max_position_error_after_transient_m"],
+            "peak_rotor_thrust_N": r["peak_rotor_thrust_N"],
+            "peak_rotor_thrust_after_transient_N": r["peak_rotor_thrust_after_transient_N"],
+            "pulse_peak_error_m": list(r["pulse_peak_error_m"] or []),
+            "pulse_recovery_s": list(r["pulse_recovery_s"] or []),
+            "sim_duration_s": r["sim_duration_s"], "wall_time_s": r["wall_time_s"],
+            "task_wall_time_s": r["wall_time_s"]})
+    return records
+
+
 @dataclass
 class StudyResult:
     """The study's flights and how long they took."""
@@ -427,7 +478,7 @@ class StudyResult:
     seed_results: list
     # One dict per sweep flight, sorted by case index then configuration.
     sweep_results: list
-    # Wall-clock time (s) of the seed-case flights and of the sweep, through the pool.
+    # Wall-clock time (s) of the seed-case campaign and of the sweep campaign.
     seed_wall_time_s: float
     sweep_wall_time_s: float
     workers: int
@@ -435,26 +486,56 @@ class StudyResult:
     load_before: tuple = ()
     load_after: tuple = ()
     cpu_count: int = field(default_factory=lambda: os.cpu_count() or 1)
+    # The sweep's busy time in the workers (s): the sum of its tasks' own wall times.
+    sweep_compute_s: float = 0.0
 
 
-def run_study(config: StudyConfig) -> StudyResult:
-    """Flies the seed cases and the sweep through one process pool."""
+def run_study(config: StudyConfig, out_dir=None) -> StudyResult:
+    """Flies the seed-case and sweep campaigns on one LocalCluster and collects their rows.
+
+    Each flight flies in its own Diagram (the campaign's single-flight path), so every number
+    is the one a lone `drake-quad fly` of that flight gives. The campaign folders are
+    `out_dir`/seed_cases and `out_dir`/sweep (a temporary folder when None); a rerun into
+    the same folder resumes.
+    """
+    import tempfile
+
+    from distributed import Client
+
+    from drake_quad.campaign.engine import run_campaign, start_local_cluster
+    from drake_quad.campaign.results import read_results
+    from drake_quad.campaign.spec import spec_from_dict
+
     config.validate()
     cases = random_cases(config)
     workers = config.worker_count
-    with _make_executor(workers) as pool:
-        t0 = time.perf_counter()
-        seed_results = run_parallel(seed_case_tasks(config), workers=workers, executor=pool)
-        t1 = time.perf_counter()
-        load_before = os.getloadavg()
-        sweep_results = run_parallel(sweep_tasks(config, cases), workers=workers, executor=pool)
-        t2 = time.perf_counter()
-        load_after = os.getloadavg()
-    return StudyResult(config=config, cases=cases,
-                       seed_results=sort_results(seed_results, config.configurations),
-                       sweep_results=sort_results(sweep_results, config.configurations),
-                       seed_wall_time_s=t1 - t0, sweep_wall_time_s=t2 - t1, workers=workers,
-                       load_before=tuple(load_before), load_after=tuple(load_after))
+    seed_spec = spec_from_dict(seed_cases_spec_data(config), source="controller study seed cases")
+    sweep_spec = spec_from_dict(sweep_spec_data(config), source="controller study sweep")
+    with tempfile.TemporaryDirectory() as scratch:
+        root = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(scratch)
+        with start_local_cluster(workers) as cluster, Client(cluster) as client:
+            seed_run = run_campaign(seed_spec, root / "seed_cases", client=client, batched=False)
+            load_before = os.getloadavg()
+            sweep_run = None
+            if config.cases:
+                sweep_run = run_campaign(sweep_spec, root / "sweep", client=client,
+                                         batched=False)
+            load_after = os.getloadavg()
+        seed_rows = read_results(root / "seed_cases").to_pylist()
+        sweep_rows = read_results(root / "sweep").to_pylist() if config.cases else []
+    stems = [pathlib.Path(p).stem for p in (config.case1_path, config.case2_path)]
+    seed_names = dict(zip(stems, SEED_CASE_NAMES))
+    sweep_names = {stems[0]: SWEEP_CASE_NAME}
+    return StudyResult(
+        config=config, cases=cases,
+        seed_results=sort_results(records_from_rows(seed_rows, seed_names),
+                                  config.configurations),
+        sweep_results=sort_results(records_from_rows(sweep_rows, sweep_names),
+                                   config.configurations),
+        seed_wall_time_s=seed_run.wall_time_s,
+        sweep_wall_time_s=sweep_run.wall_time_s if sweep_run else 0.0, workers=workers,
+        load_before=tuple(load_before), load_after=tuple(load_after),
+        sweep_compute_s=sweep_run.compute_s if sweep_run else 0.0)
 
 
 def without_wall_times(results) -> list:
@@ -780,11 +861,6 @@ def _definitions_note(config: StudyConfig) -> str:
                    f"{vehicle.rotor_thrust_max_N}] N in the plant.")
 
 
-def _task_time_s(results) -> float:
-    """Sum of the tasks' own wall times (s): build, simulate and measure each flight."""
-    return float(sum(r["task_wall_time_s"] for r in results))
-
-
 def study_markdown(study: StudyResult) -> str:
     """docs/controller_study.md: the seed-case tables, the sweep table, findings, timing."""
     config = study.config
@@ -838,9 +914,9 @@ def study_markdown(study: StudyResult) -> str:
         f"with {study.workers} worker processes on {study.cpu_count} CPUs "
         f"({study.sweep_wall_time_s / max(len(study.sweep_results), 1):.2f} s per flight); "
         f"seed cases: {len(study.seed_results)} flights in {study.seed_wall_time_s:.1f} s. "
-        f"The sweep's flights took {_task_time_s(study.sweep_results):.1f} s of task time in "
-        f"all, {_task_time_s(study.sweep_results) / max(study.sweep_wall_time_s, 1e-9):.2f} "
-        f"times its wall time (at most {study.workers} with {study.workers} workers). "
+        f"The sweep's tasks kept the workers busy for {study.sweep_compute_s:.1f} s in all, "
+        f"{study.sweep_compute_s / max(study.sweep_wall_time_s, 1e-9):.2f} times its wall time "
+        f"(at most {study.workers} with {study.workers} workers). "
         "Load average (1, 5, 15 min) before the sweep "
         + ", ".join(f"{v:.2f}" for v in study.load_before) + "; after "
         + ", ".join(f"{v:.2f}" for v in study.load_after) + ".",
@@ -903,23 +979,3 @@ def write_outputs(study: StudyResult, out_dir) -> dict:
     markdown = write_text_atomic(out_dir / "controller_study.md", study_markdown(study))
     plot = write_plot(study, out_dir / "controller_study.png")
     return {"markdown": markdown, "plot": plot}
-
-
-def benchmark_study(*, cases: int = 2, duration_s: float = 8.0, workers=None) -> dict:
-    """Times a short sweep through the pool and the same tasks serially in this process.
-
-    Returns flights, wall times (s) of both paths and the speed-up; run on an idle machine.
-    """
-    config = StudyConfig(cases=cases, duration_s=duration_s, workers=workers,
-                         configurations=tuple(CONFIGURATIONS))
-    tasks = sweep_tasks(config)
-    t0 = time.perf_counter()
-    parallel = run_parallel(tasks, workers=config.worker_count)
-    t1 = time.perf_counter()
-    serial = run_serial(tasks)
-    t2 = time.perf_counter()
-    return {"flights": len(tasks), "workers": config.worker_count,
-            "simulated_s_per_flight": duration_s,
-            "pool_wall_time_s": t1 - t0, "serial_wall_time_s": t2 - t1,
-            "speedup": (t2 - t1) / (t1 - t0),
-            "identical": without_wall_times(parallel) == without_wall_times(serial)}

@@ -1,4 +1,4 @@
-"""The controller study: the process pool gives the serial path's numbers, the random cases are
+"""The controller study: its campaigns give the serial path's numbers, the random cases are
 reproducible and within their bounds, and the markdown reports the returned numbers."""
 
 import dataclasses
@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+from drake_quad.campaign.spec import (load_campaign_spec, resolve_scenario_path,
+                                      resolve_spec_path, spec_from_dict)
 from drake_quad.simulation.scenario import load_scenario
 from drake_quad_tools.study import (
     SEED_CASE1_PATH,
@@ -24,7 +26,9 @@ from drake_quad_tools.study import (
     random_cases,
     run_serial,
     run_study,
+    seed_cases_spec_data,
     study_markdown,
+    sweep_spec_data,
     sweep_tasks,
     without_wall_times,
     write_outputs,
@@ -68,7 +72,10 @@ def serial_sweep(config):
     return run_serial(sweep_tasks(config))
 
 
-def test_pool_gives_the_serial_results(study, serial_sweep, config):
+def test_campaign_gives_the_serial_results(study, serial_sweep, config):
+    # The campaign draws each case from its spec's `vary` keys; run_serial flies random_case's
+    # perturbation through the study's own code: the same numbers show that the campaign
+    # flies the study's cases.
     expected_order = [(i, name) for i in range(config.cases) for name in config.configurations]
     assert [(r["case_index"], r["configuration"]) for r in study.sweep_results] == expected_order
     assert without_wall_times(study.sweep_results) == without_wall_times(serial_sweep)
@@ -320,3 +327,14 @@ def test_script_runs_end_to_end(tmp_path):
 def test_bad_config_names_the_field(change, key):
     with pytest.raises(ValueError, match=re.escape(f"'{key}'")):
         dataclasses.replace(StudyConfig(), **change).validate()
+
+
+@pytest.mark.parametrize("name, build", [("controller_study_sweep", sweep_spec_data),
+                                         ("controller_study_seed_cases", seed_cases_spec_data)])
+def test_bundled_study_specs_are_the_default_study(name, build):
+    # The specs shipped in worlds/campaigns/ are what the default StudyConfig flies.
+    shipped = load_campaign_spec(resolve_spec_path(name)).to_dict()
+    built = spec_from_dict(build(StudyConfig()), source="built").to_dict()
+    for data in (shipped, built):
+        data["scenario"] = [str(resolve_scenario_path(ref).resolve()) for ref in data["scenario"]]
+    assert shipped == built

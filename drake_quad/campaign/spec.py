@@ -54,6 +54,8 @@ from drake_quad.resources import bundled_path
 
 # Distribution names and how many parameters each takes.
 DISTRIBUTIONS = ("uniform", "normal", "scale_uniform", "choice", "uniform_ball")
+# Folder of the bundled campaign specs inside the data package.
+CAMPAIGNS_FOLDER = "campaigns"
 # Prefix of the keys that vary the plant's vehicle only (model mismatch).
 PLANT_PREFIX = "plant."
 # Scenario keys whose variation changes the plan: such flights cannot share one Diagram.
@@ -214,6 +216,23 @@ def parse_flight_id(text: str) -> tuple:
 
 def scenario_display_name(ref: str) -> str:
     return pathlib.Path(ref).stem
+
+
+def resolve_spec_path(name_or_path) -> pathlib.Path:
+    """A spec file as given when it exists, else the bundled campaign of that name
+    (worlds/campaigns/, installed as drake_quad.worlds), else the path unchanged."""
+    import importlib.resources
+
+    from drake_quad.resources import DATA_PACKAGE
+
+    path = pathlib.Path(name_or_path)
+    if path.exists() or path.parent != pathlib.Path("."):
+        return path
+    folder = pathlib.Path(str(importlib.resources.files(DATA_PACKAGE))) / CAMPAIGNS_FOLDER
+    for candidate in (folder / path.name, folder / (path.name + ".yaml")):
+        if candidate.is_file():
+            return candidate
+    return path
 
 
 def resolve_scenario_path(ref: str) -> pathlib.Path:
