@@ -47,10 +47,10 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
 from drake_quad.errors import CampaignSpecError, ScenarioError
 from drake_quad.resources import bundled_path
+from drake_quad.yaml_io import parse_yaml, read_text
 
 # Distribution names and how many parameters each takes.
 DISTRIBUTIONS = ("uniform", "normal", "scale_uniform", "choice", "uniform_ball")
@@ -523,17 +523,7 @@ def load_campaign_spec(path) -> CampaignSpec:
         its path), empty distribution, lo > hi, unknown controller, flights < 1, ...
     """
     path = pathlib.Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise CampaignSpecError(f"{path}: cannot read file: {e.strerror or e}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        raise CampaignSpecError(f"{path}: {where}YAML syntax error: "
-                                f"{getattr(e, 'problem', None) or e}") from None
+    data = parse_yaml(read_text(path, CampaignSpecError, "campaign spec"), path, CampaignSpecError)
     if data is None:
         raise CampaignSpecError(f"{path}: the file is empty")
     return spec_from_dict(data, source=str(path), spec_dir=path.parent.resolve())
