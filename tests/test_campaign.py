@@ -68,7 +68,9 @@ def client(cluster):
 def campaign(tmp_path_factory, client):
     folder = tmp_path_factory.mktemp("campaign")
     spec = load_campaign_spec(_write_spec(folder))
-    run = run_campaign(spec, folder / "out", client=client)
+    # Single flights: a flight flown again alone must give the same numbers to the last bit
+    # (batched Diagrams share one error-controlled step sequence; tests/test_campaign_batched.py).
+    run = run_campaign(spec, folder / "out", client=client, batched=False)
     return spec, folder / "out", run
 
 

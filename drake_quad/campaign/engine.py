@@ -66,6 +66,8 @@ class CampaignRun:
     # Simulated flight time (s) of the written flights.
     simulated_s: float
     interrupted: bool = False
+    # Largest peak resident memory any worker reported (bytes).
+    peak_worker_rss_bytes: int = 0
 
     @property
     def overhead_fraction(self) -> float:
@@ -238,6 +240,8 @@ def _run_tasks(client, spec, out_dir, schema, tasks, done, run, batched, progres
             try:
                 result = future.result()
                 rows, compute_s = result["rows"], result["compute_s"]
+                run.peak_worker_rss_bytes = max(run.peak_worker_rss_bytes,
+                                                result["peak_rss_bytes"])
             except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: record, go on.
                 rows, compute_s = _error_rows(spec, name, indices, error), 0.0
             rows = [row for row in rows if row["flight_id"] not in written]
@@ -265,7 +269,8 @@ def campaign_summary_line(run: CampaignRun) -> str:
             f"workers ({rate:.1f} flights/s, {realtime:.0f}x real time in aggregate; "
             f"{run.skipped_flights} already done; {run.failed_flights} not successful, "
             f"{run.error_flights} errors; scheduling and idle {100 * run.overhead_fraction:.1f}% "
-            f"of worker time; cluster start {run.cluster_start_s:.1f} s)")
+            f"of worker time; peak worker memory {run.peak_worker_rss_bytes / 1e6:.0f} MB; "
+            f"cluster start {run.cluster_start_s:.1f} s)")
 
 
 def as_dict(run: CampaignRun) -> dict:

@@ -9,6 +9,7 @@ flight of a configuration that a worker flies.
 """
 
 import os
+import resource
 import socket
 import time
 
@@ -116,12 +117,66 @@ def fly_single(spec, configuration, index) -> dict:
     return row
 
 
+# Scenario keys that every flight of one batched Diagram must share (besides the plan).
+SHARED_KEYS = ("controller", "estimate_forces", "yaw_rad", "simulation")
+
+
+def batchable(spec, configuration) -> bool:
+    """Whether a configuration's flights can share one batched Diagram: one plan (no varied key
+    changes it), the se3 controller (the batched law), and no varied key among SHARED_KEYS."""
+    from drake_quad.campaign.spec import PLAN_KEYS, _root
+
+    if configuration.controller.name != "se3":
+        return False
+    return not any(_root(d.key) in PLAN_KEYS + SHARED_KEYS for d in spec.vary)
+
+
+def fly_batch(spec, configuration, indices) -> list:
+    """Flies flights `indices` of one configuration together in one batched Diagram
+    (drake_quad.campaign.batched); returns their rows in order."""
+    from drake_quad.campaign.batched import fly_batch_results
+
+    rows = {}
+    batch = []
+    for index in indices:
+        values = {}
+        try:
+            scenario, controller_vehicle, values = flight_scenario(spec, configuration, index)
+            batch.append((index, values, scenario, controller_vehicle))
+        except Exception as error:  # noqa: BLE001 - this flight's error row.
+            rows[index] = error_row(spec, configuration, index, values, error)
+    if batch:
+        world, plan = world_and_plan(batch[0][2])
+        batch_error = None
+        try:
+            results = fly_batch_results([b[2] for b in batch], [b[3] for b in batch], plan, world)
+        except Exception as error:  # noqa: BLE001 - the Diagram failed: every flight's row.
+            results, batch_error = [(None, None)] * len(batch), error
+        for (index, values, scenario, _), (flight, metrics) in zip(batch, results):
+            error = batch_error if flight is None else flight.error
+            if error is not None:
+                rows[index] = error_row(spec, configuration, index, values, error)
+                continue
+            row = base_row(spec, configuration, index, values)
+            row.update(metrics_row(spec, scenario, metrics, flight.log))
+            row["batch_size"] = len(batch)
+            rows[index] = row
+    return [rows[index] for index in indices]
+
+
 def fly_task(spec, configuration_name: str, indices, *, batched: bool = True) -> dict:
     """Flies flights `indices` of one configuration; the unit of work the engine sends.
 
-    Returns {"rows": [...], "compute_s": wall time of the whole task in this process (s)}.
+    Returns {"rows": [...], "compute_s": wall time of the whole task in this process (s),
+    "peak_rss_bytes": this process's peak resident memory so far (bytes)}.
     """
     start = time.perf_counter()
     configuration = spec.configuration(configuration_name)
-    rows = [fly_single(spec, configuration, index) for index in indices]
-    return {"rows": rows, "compute_s": time.perf_counter() - start}
+    if batched and len(indices) > 1 and batchable(spec, configuration):
+        rows = fly_batch(spec, configuration, list(indices))
+    else:
+        rows = [fly_single(spec, configuration, index) for index in indices]
+    # ru_maxrss is in kilobytes on Linux.
+    peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return {"rows": rows, "compute_s": time.perf_counter() - start,
+            "peak_rss_bytes": peak_rss_bytes}

@@ -60,7 +60,8 @@ def _vary_type(distribution, base):
             return pa.bool_()
         if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
             return _FLOAT
-        if all(isinstance(v, list) for v in values):
+        if all(isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                           for x in v) for v in values):
             return _FLOAT_LIST
         return pa.string()
     return _FLOAT_LIST if isinstance(base, list) else _FLOAT

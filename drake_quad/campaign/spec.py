@@ -44,6 +44,7 @@ import json
 import math
 import pathlib
 import re
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -300,8 +301,28 @@ def _target(scenario, key):
     return scenario, key
 
 
+def _typed(owner, name, value):
+    """`value` as field `name` of dataclass `owner` holds it: a mapping becomes that field's
+    dataclass, a list of mappings a list of its item dataclass (e.g. forces: [ForcePulse])."""
+    hint = typing.get_type_hints(type(owner)).get(name)
+    item = (typing.get_args(hint) or (None,))[0] if typing.get_origin(hint) is list else None
+    if isinstance(value, list) and dataclasses.is_dataclass(item):
+        return [item(**v) if isinstance(v, dict) else v for v in value]
+    if isinstance(value, dict) and dataclasses.is_dataclass(hint):
+        return hint(**value)
+    return value
+
+
 def set_key(obj, key: str, value):
     parts = _parts(key)
+    owner = obj
+    for name, indices in parts[:-1]:
+        owner = getattr(owner, name)
+        for index in indices:
+            owner = owner[index]
+    name, indices = parts[-1]
+    if not indices:
+        value = _typed(owner, name, value)
     _walk(obj, parts, key, create_value=value)
 
 

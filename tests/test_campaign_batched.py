@@ -1,0 +1,120 @@
+"""Batched flights: B vehicles in one Diagram fly what each flies alone (B = 1 and B = 16),
+colliding vehicles are frozen and recorded while the others fly on."""
+
+import numpy as np
+import pytest
+
+from drake_quad.campaign.batched import simulate_batch
+from drake_quad.campaign.flights import batchable, fly_single, fly_task, world_and_plan
+from drake_quad.campaign.spec import flight_scenario, load_campaign_spec
+from drake_quad.simulation.flight import fly
+
+# Batched and single flights of the same parameters agree to this (m, over every sample).
+POSITION_TOLERANCE_M = 1e-6
+# A fixed-step scheme (runge_kutta2, 2 ms) gives every vehicle the steps it takes alone; 3 s of
+# flight; a plant 6 or 8 times as heavy as the controller believes collides after about 2.4 s,
+# the others fly on.
+SPEC = """\
+name: batched
+scenario: seed_case1
+controllers:
+  - name: se3
+    estimate_forces: true
+    set: {simulation.integrator: runge_kutta2, simulation.max_step_s: 0.002}
+flights: 16
+seed: 1
+flight_duration_s: 3.0
+vary:
+  initial_perturbation.position_m: {uniform_ball: 0.5}
+  initial_perturbation.euler_zxy_rad: {uniform: [-0.5235987755982988, 0.5235987755982988]}
+  initial_perturbation.body_rates_rad_s: {uniform: [-1.0, 1.0]}
+  plant.mass_kg: {choice: [1.477, 1.6, 9.0, 12.0]}
+  plant.inertia_kg_m2: {scale_uniform: [0.8, 1.2]}
+  forces: {choice: [[], [{t_start_s: 0.5, t_end_s: 1.5, force_W_N: [2.0, -1.0, 0.5]}]]}
+"""
+COMPARED_COLUMNS = ("collided", "collision_obstacle", "collision_time_s", "final_position_error_m",
+                    "max_position_error_m", "max_position_error_after_transient_m",
+                    "min_clearance_m", "peak_rotor_thrust_N", "sim_duration_s", "success")
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory):
+    path = tmp_path_factory.mktemp("batched") / "spec.yaml"
+    path.write_text(SPEC)
+    return load_campaign_spec(path)
+
+
+@pytest.fixture(scope="module")
+def flights(spec):
+    """(scenario, controller vehicle) of each of the 16 flights, the plan and the world."""
+    configuration = spec.configurations()[0]
+    flights = [flight_scenario(spec, configuration, i)[:2] for i in range(spec.flights)]
+    world, plan = world_and_plan(flights[0][0])
+    return flights, plan, world
+
+
+@pytest.fixture(scope="module")
+def single_logs(flights):
+    chosen, plan, world = flights
+    return [fly(scenario, plan=plan, world=world, controller_vehicle=vehicle)
+            for scenario, vehicle in chosen]
+
+
+def _assert_same_flight(batched, single):
+    assert batched.error is None
+    assert (batched.collision is None) == (single.collision is None)
+    if single.collision is not None:
+        assert batched.collision.obstacle == single.collision.obstacle
+        assert batched.collision.time_s == pytest.approx(single.collision.time_s, abs=1e-12)
+    assert batched.log.t_s.shape == single.log.t_s.shape
+    np.testing.assert_array_equal(batched.log.t_s, single.log.t_s)
+    gap_m = np.linalg.norm(batched.log.position_W_m - single.log.position_W_m, axis=1).max()
+    assert gap_m <= POSITION_TOLERANCE_M
+    np.testing.assert_allclose(batched.log.rotor_thrusts_N, single.log.rotor_thrusts_N,
+                               rtol=1e-9, atol=1e-9)
+
+
+def test_a_batch_of_one_flies_the_single_flight(flights, single_logs):
+    chosen, plan, world = flights
+    for k in (0, 2):
+        (batched,) = simulate_batch([chosen[k][0]], [chosen[k][1]], plan, world)
+        _assert_same_flight(batched, single_logs[k])
+
+
+def test_a_batch_of_sixteen_flies_each_single_flight(flights, single_logs):
+    chosen, plan, world = flights
+    batch = simulate_batch([c[0] for c in chosen], [c[1] for c in chosen], plan, world)
+    collided = [s.collision is not None for s in single_logs]
+    # The spec mixes heavy plants that hit the floor with vehicles that fly the whole 3 s.
+    assert 0 < sum(collided) < len(collided)
+    for batched, single in zip(batch, single_logs):
+        _assert_same_flight(batched, single)
+    assert all(b.stats.sim_duration_s == pytest.approx(3.0) for b, c in zip(batch, collided)
+               if not c)
+
+
+def test_batched_rows_are_the_single_rows(spec):
+    configuration = spec.configurations()[0]
+    assert batchable(spec, configuration)
+    indices = [0, 1, 2, 3, 4, 5]
+    # What the engine sends a worker: one task of six flights of a shared plan.
+    batched = fly_task(spec, configuration.name, indices)["rows"]
+    for index, row in zip(indices, batched):
+        single = fly_single(spec, configuration, index)
+        assert row["flight_id"] == single["flight_id"] and row["batch_size"] == len(indices)
+        for column in COMPARED_COLUMNS:
+            if isinstance(single[column], float):
+                assert row[column] == pytest.approx(single[column], abs=POSITION_TOLERANCE_M), column
+            else:
+                assert row[column] == single[column], column
+
+
+def test_other_controllers_and_varied_plans_fly_single(spec, tmp_path):
+    other = SPEC.replace("  - name: se3\n    estimate_forces: true\n", "  - name: backstepping\n")
+    path = tmp_path / "backstepping.yaml"
+    path.write_text(other)
+    backstepping = load_campaign_spec(path)
+    assert not batchable(backstepping, backstepping.configurations()[0])
+    path.write_text(SPEC + "  planner.c_tau: {choice: [40.0, 50.0]}\n")
+    varied_plan = load_campaign_spec(path)
+    assert not batchable(varied_plan, varied_plan.configurations()[0])
