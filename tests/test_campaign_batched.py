@@ -20,7 +20,7 @@ scenario: seed_case1
 controllers:
   - name: se3
     estimate_forces: true
-    set: {simulation.integrator: runge_kutta2, simulation.max_step_s: 0.002}
+    set: {simulator_config.integration_scheme: runge_kutta2, simulator_config.max_step_size: 0.002}
 flights: 16
 seed: 1
 flight_duration_s: 3.0

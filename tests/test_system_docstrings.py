@@ -16,10 +16,19 @@ import yaml
 from pydrake.systems.framework import LeafSystem
 
 import drake_quad
+from drake_quad.control.force_estimator import ForceEstimatorConfig
+from drake_quad.control.se3 import Se3Gains
 from drake_quad.vehicle import VehicleParams
 
 # Values for the required keyword arguments of the systems' constructors, by name.
-CONSTRUCTOR_ARGUMENTS = {"vehicle": VehicleParams, "params": VehicleParams}
+CONSTRUCTOR_ARGUMENTS = {
+    "vehicle": VehicleParams, "params": VehicleParams,
+    # The batched systems of drake_quad.campaign.batched, at a batch of two.
+    "vehicles": lambda: [VehicleParams(), VehicleParams()],
+    "gains": lambda: [Se3Gains(), Se3Gains()],
+    "configs": lambda: [ForceEstimatorConfig(), ForceEstimatorConfig()],
+    "pulse_lists": lambda: [[], []],
+}
 BLOCK_MARKER = ".. pydrake_system::"
 
 

@@ -15,10 +15,10 @@ force_estimator_derivatives / force_estimator_outputs), so a batch of one evalua
 a single flight evaluates.
 
 A vehicle whose chord from one integrator step to the next enters a box, the floor or the bounds
-(BatchedCollisionMonitor, the test of drake_quad.simulation.flight.CollisionMonitor vectorized
-over the batch) is frozen: its derivatives are zero from then on and its log ends there. A
-vehicle at which a kernel fails (Euler singularity, undefined desired attitude) is frozen and
-gets an error row with the message a single flight would raise. The others fly on; the run
+(BatchedCollisionMonitor, with the ChordChecker of drake_quad.simulation.flight) is frozen: its
+derivatives are zero from then on and its log ends there. A vehicle at which a kernel fails
+(Euler singularity, undefined desired attitude) is frozen and gets an error row with the
+message a single flight would raise. The others fly on; the run
 stops when every vehicle is frozen.
 
 Same result as single flights: the batch shares one integrator. With a fixed-step scheme
@@ -52,16 +52,19 @@ from drake_quad.control.se3 import (
     se3_terms,
 )
 from drake_quad.errors import EulerSingularityError
-from drake_quad.simulation.flight import FlightDiagram, _make_simulator, clip_to_limits, initial_state
+from drake_quad.simulation.flight import (
+    ChordChecker,
+    FlightDiagram,
+    _make_simulator,
+    clip_to_limits,
+    initial_state,
+)
 from drake_quad.simulation.flight import flight_duration_s as scenario_duration_s
 from drake_quad.simulation.forces import EDGE_EVENT_PERIOD_S, total_force_W_N
 from drake_quad.simulation.log import FlightLog
 from drake_quad.simulation.metrics import Collision, IntegratorStats, SimulationStats, flight_metrics
 from drake_quad.simulation.plant import EULER_SINGULARITY_COS_PHI, plant_parameters, quadrotor_derivatives
 from drake_quad.vehicle import STATE_SIZE
-
-
-SIDE = "right"
 
 
 class _Freezer:
@@ -110,11 +113,12 @@ class BatchedQuadrotorPlant(LeafSystem):
     as in QuadrotorPlant. Frozen vehicles have zero derivatives.
     """
 
-    def __init__(self, *, vehicles, freezer: _Freezer):
+    def __init__(self, *, vehicles, freezer: _Freezer | None = None):
         super().__init__()
         self._size = len(vehicles)
         self._params = np.stack([plant_parameters(v) for v in vehicles])
-        self._freezer = freezer
+        # Shared with the other systems of the Diagram (a fresh one when built alone).
+        self._freezer = freezer if freezer is not None else _Freezer(len(vehicles))
         self._derivatives = np.zeros((self._size, STATE_SIZE))
         self._rotor_thrusts_port = self.DeclareVectorInputPort("rotor_thrusts", NUM_ROTORS * self._size)
         self._external_force_port = self.DeclareVectorInputPort("external_force", 3 * self._size)
@@ -169,14 +173,16 @@ class BatchedSe3Controller(LeafSystem):
     (B, Psi). A frozen vehicle's outputs are zero.
     """
 
-    def __init__(self, *, vehicles, gains, freezer: _Freezer, estimate_forces: bool = False):
+    def __init__(self, *, vehicles, gains, freezer: _Freezer | None = None,
+                 estimate_forces: bool = False):
         super().__init__()
         n = self._size = len(vehicles)
         # Read the estimate ports (connect both): HasValue on a connected port evaluates it, so
         # asking on every evaluation would compute the estimate twice.
         self._estimate_forces = estimate_forces
         self._params = np.stack([se3_parameters(v, g) for v, g in zip(vehicles, gains)])
-        self._freezer = freezer
+        # Shared with the other systems of the Diagram (a fresh one when built alone).
+        self._freezer = freezer if freezer is not None else _Freezer(len(vehicles))
         self._desired = np.zeros((n, DESIRED_SIZE))
         self._force_estimate = np.zeros((n, FORCE_ESTIMATE_SIZE))
         self._rotor_thrusts = np.zeros((n, NUM_ROTORS))
@@ -259,12 +265,13 @@ class BatchedForceEstimator(LeafSystem):
     Continuous state (6 B): [q_W (N s), f_ext_hat_W (N)] per vehicle, q_W = m v_WB(0) at start.
     """
 
-    def __init__(self, *, vehicles, configs, freezer: _Freezer):
+    def __init__(self, *, vehicles, configs, freezer: _Freezer | None = None):
         super().__init__()
         n = self._size = len(vehicles)
         self._params = np.stack([force_estimator_parameters(v, c) for v, c in zip(vehicles, configs)])
         self._mass_kg = self._params[:, 0].copy()
-        self._freezer = freezer
+        # Shared with the other systems of the Diagram (a fresh one when built alone).
+        self._freezer = freezer if freezer is not None else _Freezer(len(vehicles))
         self._derivatives = np.zeros((n, OBSERVER_STATE_SIZE))
         self._rates = np.zeros((n, 6))
         self._residual = np.zeros((n, 3))
@@ -360,11 +367,10 @@ class BatchedForceInjector(LeafSystem):
 class BatchedCollisionMonitor:
     """Simulator monitor: freezes each vehicle whose last step's chord hit something.
 
-    The test of drake_quad.simulation.flight.ChordChecker as a numba loop over the batch
-    (_chord_hits; vectorized numpy cost 1.6 ms per step at B = 50, a third of the run): the floor
-    when z <= the bounds' lowest z, the bounds when the position leaves them, else the first box
-    whose open interior the chord enters (slab test, Kay and Kajiya 1986). The reported time is
-    the end of the step, the position the chord's entry point.
+    drake_quad.simulation.flight.ChordChecker decides every hit, as for a single flight; a
+    numpy pre-test over the whole batch picks the few vehicles worth asking: those at or below
+    the floor, outside the bounds, or whose chord's bounding box overlaps a box's open interior
+    (no chord can enter a box otherwise). The reported time is the end of the step.
     """
 
     def __init__(self, *, world, plant, root_context, freezer: _Freezer, size: int):
@@ -372,16 +378,14 @@ class BatchedCollisionMonitor:
         self._state = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
         self._freezer = freezer
         self._size = size
+        self._checker = ChordChecker(world)
         lo, hi = world.box_arrays()
         self._lo = np.asarray(lo, dtype=float).reshape(-1, 3)
         self._hi = np.asarray(hi, dtype=float).reshape(-1, 3)
-        self._names = [box.name for box in world.blocks]
+        self._candidate = np.zeros(size, dtype=np.bool_)
         self._bounds_min = np.asarray(world.bounds_min, dtype=float)
         self._bounds_max = np.asarray(world.bounds_max, dtype=float)
         self._previous = None
-        self._kinds = np.zeros(size, dtype=np.int64)
-        self._boxes = np.zeros(size, dtype=np.int64)
-        self._fractions = np.zeros(size)
         self.collisions = {}
 
     def __call__(self, root_context):
@@ -390,77 +394,43 @@ class BatchedCollisionMonitor:
         self._previous = p1
         active = self._freezer.active
         t = root_context.get_time()
-        for i, obstacle, point in self._hits(p0, p1, active):
-            self.collisions[i] = Collision(time_s=t, position_W_m=[float(v) for v in point],
-                                           obstacle=obstacle)
-            active[i] = False
+        for i in np.nonzero(active & self._candidates(p0, p1))[0]:
+            found = self._checker.hit(tuple(p0[i]), tuple(p1[i]))
+            if found is not None:
+                obstacle, point = found
+                self.collisions[i] = Collision(time_s=t, position_W_m=[float(v) for v in point],
+                                               obstacle=obstacle)
+                active[i] = False
         if not active.any():
             return EventStatus.ReachedTermination(self._plant, "every vehicle of the batch stopped")
         return EventStatus.Succeeded()
 
-    def _hits(self, p0, p1, active):
-        kinds, boxes, fractions = self._kinds, self._boxes, self._fractions
-        _chord_hits(p0, p1, active, self._lo, self._hi, self._bounds_min, self._bounds_max,
-                    kinds, boxes, fractions)
-        hits = []
-        for i in np.nonzero(kinds)[0]:
-            if kinds[i] == _HIT_FLOOR:
-                hits.append((i, "floor", p1[i]))
-            elif kinds[i] == _HIT_BOUNDS:
-                hits.append((i, "bounds", p1[i]))
-            else:
-                t = fractions[i]
-                hits.append((i, self._names[boxes[i]], p0[i] + t * (p1[i] - p0[i])))
-        return hits
-
-
-_HIT_NONE, _HIT_FLOOR, _HIT_BOUNDS, _HIT_BOX = 0, 1, 2, 3
+    def _candidates(self, p0, p1):
+        _chord_candidates(p0, p1, self._lo, self._hi, self._bounds_min, self._bounds_max,
+                          self._candidate)
+        return self._candidate
 
 
 @numba.njit(cache=True)
-def _chord_hits(p0, p1, active, lo, hi, bounds_min, bounds_max, kinds, boxes, fractions):
-    """For each active vehicle i, what the chord p0[i] -> p1[i] hits first (ChordChecker.hit's
-    rules): kinds[i] = _HIT_NONE, _HIT_FLOOR, _HIT_BOUNDS or _HIT_BOX, with boxes[i] the box
-    index and fractions[i] the entry fraction in [0, 1] along the chord."""
+def _chord_candidates(p0, p1, lo, hi, bounds_min, bounds_max, out):
+    """out[i]: vehicle i's chord p0[i] -> p1[i] may hit something: p1 is at or below the floor
+    or outside the bounds, or the chord's bounding box overlaps a box's open interior. A numba
+    loop: the same test in numpy cost ~30% more per step than the whole monitor needs."""
     for i in range(p0.shape[0]):
-        kinds[i] = _HIT_NONE
-        if not active[i]:
-            continue
-        x, y, z = p1[i, 0], p1[i, 1], p1[i, 2]
-        if z <= bounds_min[2]:
-            kinds[i] = _HIT_FLOOR
-            continue
-        if not (bounds_min[0] <= x <= bounds_max[0] and bounds_min[1] <= y <= bounds_max[1]
-                and z <= bounds_max[2]):
-            kinds[i] = _HIT_BOUNDS
-            continue
-        first = 2.0
-        for k in range(lo.shape[0]):
-            t_enter, t_exit = 0.0, 1.0
-            missed = False
+        out[i] = p1[i, 2] <= bounds_min[2]
+        for axis in range(3):
+            if p1[i, axis] < bounds_min[axis] or p1[i, axis] > bounds_max[axis]:
+                out[i] = True
+        k = 0
+        while not out[i] and k < lo.shape[0]:
+            overlap = True
             for axis in range(3):
-                a, b = p0[i, axis], p1[i, axis]
-                low, high = lo[k, axis], hi[k, axis]
-                if (a <= low and b <= low) or (a >= high and b >= high):
-                    missed = True
+                low, high = min(p0[i, axis], p1[i, axis]), max(p0[i, axis], p1[i, axis])
+                if not (low < hi[k, axis] and high > lo[k, axis]):
+                    overlap = False
                     break
-                d = b - a
-                if d == 0.0:
-                    continue
-                t_low, t_high = (low - a) / d, (high - a) / d
-                if t_low > t_high:
-                    t_low, t_high = t_high, t_low
-                t_enter = max(t_enter, t_low)
-                t_exit = min(t_exit, t_high)
-                if t_enter >= t_exit:
-                    missed = True
-                    break
-            if not missed and t_enter < first:
-                first = t_enter
-                boxes[i] = k
-        if first <= 1.0:
-            kinds[i] = _HIT_BOX
-            fractions[i] = first
+            out[i] = overlap
+            k += 1
 
 
 @dataclasses.dataclass
@@ -556,7 +526,9 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
             continue
         collision = monitor.collisions.get(i)
         stop_s = collision.time_s if collision is not None else t_end
-        n = samples if collision is None else int(np.searchsorted(t_s[:samples], stop_s, side=SIDE))
+        # A single flight's log keeps a sample taken at its collision time (a step that ends on
+        # a sample time is logged before the monitor stops the run): keep t <= t_collision.
+        n = samples if collision is None else int(np.searchsorted(t_s[:samples], stop_s, side="right"))
         estimate = signals.get("external_force_estimate")
         log = FlightLog(
             t_s=t_s[:n], state=signals["state"][1][:n, 12 * i:12 * i + 12],
@@ -568,8 +540,9 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
             sim_duration_s=stop_s, planned_duration_s=t_final, wall_time_s=wall_time_s / size,
             realtime_factor=stop_s * size / wall_time_s if wall_time_s > 0 else float("inf"),
             integrator=IntegratorStats(
-                name=scenario.simulation.integrator, target_accuracy=scenario.simulation.accuracy,
-                max_step_s=scenario.simulation.max_step_s,
+                name=scenario.simulator_config.integration_scheme,
+                target_accuracy=scenario.simulator_config.accuracy,
+                max_step_s=scenario.simulator_config.max_step_size,
                 steps=integrator.get_num_steps_taken(),
                 derivative_evaluations=integrator.get_num_derivative_evaluations()))
         results.append(BatchFlight(log=clip_to_limits(log, scenario.vehicle), collision=collision,

@@ -11,8 +11,8 @@ Parquet file (drake_quad.campaign.results). Hence:
     and a flight whose id was already written is not written twice;
   - Ctrl-C cancels the outstanding tasks and leaves every finished row on disk.
 
-Granularity: a task flies `spec.batch_size` flights in one batched Diagram (or that many single
-flights when the plan varies), about 1-20 s of work against about a millisecond of scheduling
+Granularity: a task flies `spec.batch_size` flights in one batched Diagram (or
+SINGLE_FLIGHTS_PER_TASK single flights when they cannot share one), about 1-20 s of work against about a millisecond of scheduling
 and a few kilobytes of pickled spec, so the scheduling and serialization cost is far below 5%
 (CampaignRun.overhead_fraction measures it, tail imbalance included).
 
@@ -113,11 +113,15 @@ def load_folder_spec(out_dir) -> CampaignSpec:
     return spec_from_dict(data, source=str(path), spec_dir=path.parent)
 
 
-def plan_tasks(spec: CampaignSpec, done_ids) -> list:
-    """[(configuration name, [indices])]: the flights not in `done_ids`, in chunks."""
-    chunk = SINGLE_FLIGHTS_PER_TASK if spec.varies_plan() else spec.batch_size
+def plan_tasks(spec: CampaignSpec, done_ids, *, batched: bool = True) -> list:
+    """[(configuration name, [indices])]: the flights not in `done_ids`, in chunks of
+    spec.batch_size for a batched configuration, else of SINGLE_FLIGHTS_PER_TASK."""
+    from drake_quad.campaign.flights import batchable
+
     tasks = []
     for config in spec.configurations():
+        chunk = (spec.batch_size if batched and batchable(spec, config)
+                 else SINGLE_FLIGHTS_PER_TASK)
         pending = [i for i in range(spec.flights) if flight_id(config.name, i) not in done_ids]
         tasks += [(config.name, pending[k:k + chunk]) for k in range(0, len(pending), chunk)]
     return tasks
@@ -186,7 +190,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers=None, scheduler=None, c
     schema = results_schema(spec)
     done = finished_flight_ids(out_dir)
     total = spec.flights * len(spec.configurations())
-    tasks = plan_tasks(spec, done)
+    tasks = plan_tasks(spec, done, batched=batched)
     run = CampaignRun(total_flights=total, skipped_flights=len(done), written_flights=0,
                       failed_flights=0, error_flights=0, tasks=len(tasks), workers=0,
                       wall_time_s=0.0, cluster_start_s=0.0, compute_s=0.0, simulated_s=0.0)

@@ -118,17 +118,17 @@ def fly_single(spec, configuration, index) -> dict:
 
 
 # Scenario keys that every flight of one batched Diagram must share (besides the plan).
-SHARED_KEYS = ("controller", "estimate_forces", "yaw_rad", "simulation")
+SHARED_KEYS = ("controller", "estimate_forces", "yaw_rad", "simulation", "simulator_config")
 
 
 def batchable(spec, configuration) -> bool:
     """Whether a configuration's flights can share one batched Diagram: one plan (no varied key
     changes it), the se3 controller (the batched law), and no varied key among SHARED_KEYS."""
-    from drake_quad.campaign.spec import PLAN_KEYS, _root
+    from drake_quad.campaign.spec import root_key
 
-    if configuration.controller.name != "se3":
+    if configuration.controller.name != "se3" or spec.varies_plan():
         return False
-    return not any(_root(d.key) in PLAN_KEYS + SHARED_KEYS for d in spec.vary)
+    return not any(root_key(d.key) in SHARED_KEYS for d in spec.vary)
 
 
 def fly_batch(spec, configuration, indices) -> list:

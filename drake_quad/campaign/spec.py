@@ -179,7 +179,7 @@ class CampaignSpec:
 
     def varies_plan(self) -> bool:
         """True when a varied key changes the plan (its flights cannot share one Diagram)."""
-        return any(_root(d.key) in PLAN_KEYS for d in self.vary)
+        return any(root_key(d.key) in PLAN_KEYS for d in self.vary)
 
     def to_dict(self) -> dict:
         """The spec as plain data (what DIR/campaign.json holds; load with spec_from_dict)."""
@@ -251,7 +251,8 @@ def resolve_scenario_path(ref: str) -> pathlib.Path:
 # Dotted keys
 
 
-def _root(key: str) -> str:
+def root_key(key: str) -> str:
+    """The top-level field a dotted key starts with ("forces" for forces[0].force_W_N)."""
     return re.split(r"[.\[]", key, maxsplit=1)[0]
 
 
@@ -266,14 +267,24 @@ def _parts(key: str):
     return parts
 
 
+def _field_names(obj) -> list:
+    """The settable fields of a configuration object: a dataclass's fields, or the public
+    data attributes of a bound C++ struct such as pydrake's SimulatorConfig."""
+    if dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj)]
+    if isinstance(obj, (int, float, str, bool, list, dict, type(None))):
+        return []
+    return [name for name in dir(obj)
+            if not name.startswith("_") and not callable(getattr(obj, name))]
+
+
 def _walk(obj, parts, key, create_value=None):
     """Returns the value at `parts`, or sets it to `create_value` when given (not None)."""
     for depth, (name, indices) in enumerate(parts):
         last = depth == len(parts) - 1
-        if not dataclasses.is_dataclass(obj) or name not in {f.name for f in dataclasses.fields(obj)}:
-            known = (", ".join(f.name for f in dataclasses.fields(obj))
-                     if dataclasses.is_dataclass(obj) else "none")
-            raise KeyError(f"'{name}' is not a field here (fields: {known})")
+        if name not in _field_names(obj):
+            raise KeyError(f"'{name}' is not a field here (fields: "
+                           f"{', '.join(_field_names(obj)) or 'none'})")
         if last and not indices and create_value is not None:
             setattr(obj, name, create_value)
             return create_value
@@ -304,6 +315,8 @@ def _target(scenario, key):
 def _typed(owner, name, value):
     """`value` as field `name` of dataclass `owner` holds it: a mapping becomes that field's
     dataclass, a list of mappings a list of its item dataclass (e.g. forces: [ForcePulse])."""
+    if not dataclasses.is_dataclass(owner):
+        return value
     hint = typing.get_type_hints(type(owner)).get(name)
     item = (typing.get_args(hint) or (None,))[0] if typing.get_origin(hint) is list else None
     if isinstance(value, list) and dataclasses.is_dataclass(item):
@@ -425,7 +438,7 @@ def _check_key_applies(source, where, scenario, key, value_sample=None, *, distr
         base = get_key(scenario, key)
     except KeyError as e:
         _fail(source, f"'{where}': {e.args[0]}")
-    if dataclasses.is_dataclass(base):
+    if _field_names(base):
         _fail(source, f"'{where}' names a group of settings; vary one of its fields")
     if distribution is None:
         return
