@@ -285,3 +285,16 @@ def test_fly_from_campaign_reflies_one_flight(campaign, tmp_path, capsys):
     assert main(["fly", "--from-campaign", str(out), "--flight", "seed_case1/se3/7"]) == 2
     assert "indices 0 to 2" in capsys.readouterr().err
     assert not math.isnan(rows["seed_case1/se3/1"]["max_position_error_m"])
+
+
+def test_progress_bar_shows_done_failures_rate_and_eta():
+    import io
+    import re
+
+    from drake_quad_tools.campaign_cli import ProgressBar
+    stream = io.StringIO()
+    bar = ProgressBar(stream)
+    bar(0, 0, 10)
+    bar(10, 3, 10)  # the last update always draws
+    line = stream.getvalue().split("\r")[-1]
+    assert re.search(r"10/10 flights, 3 failed, [0-9.]+ flights/s, ETA (0 s|\?)", line), line

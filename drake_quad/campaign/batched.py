@@ -1,7 +1,7 @@
 """Batched flights: B vehicles flying one plan in ONE Diagram, each system carrying a leading
 batch axis.
 
-  TrajectorySource (the shared plan) + yaw -------------- desired (18, shared) --+
+  the reference of the shared plan (closed_loop.add_reference) -- desired (18) --+
   BatchedQuadrotorPlant.state (12 B) --------------------------------------------+--> BatchedSe3Controller
   BatchedSe3Controller.rotor_thrusts (4 B) --> BatchedQuadrotorPlant.rotor_thrusts
   BatchedForceInjector.external_force (3 B) --> BatchedQuadrotorPlant.external_force
@@ -35,7 +35,7 @@ import time
 import numba
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_quad.control.base import DESIRED_SIZE, NUM_ROTORS
 from drake_quad.control.force_estimator import (
@@ -52,6 +52,7 @@ from drake_quad.control.se3 import (
     se3_terms,
 )
 from drake_quad.errors import EulerSingularityError
+from drake_quad.simulation.closed_loop import add_reference
 from drake_quad.simulation.flight import (
     ChordChecker,
     FlightDiagram,
@@ -62,7 +63,7 @@ from drake_quad.simulation.flight import (
 from drake_quad.simulation.flight import flight_duration_s as scenario_duration_s
 from drake_quad.simulation.forces import EDGE_EVENT_PERIOD_S, total_force_W_N
 from drake_quad.simulation.log import FlightLog
-from drake_quad.simulation.metrics import Collision, IntegratorStats, SimulationStats, flight_metrics
+from drake_quad.simulation.metrics import Collision, SimulationStats, flight_metrics, integrator_stats
 from drake_quad.simulation.plant import EULER_SINGULARITY_COS_PHI, plant_parameters, quadrotor_derivatives
 from drake_quad.vehicle import STATE_SIZE
 
@@ -463,19 +464,15 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
     controller = builder.AddNamedSystem("controllers", BatchedSe3Controller(
         vehicles=controller_vehicles, gains=[s.gains for s in scenarios], freezer=freezer,
         estimate_forces=first.estimate_forces))
-    trajectory = builder.AddNamedSystem(
-        "trajectory", TrajectorySource(plan.trajectory, output_derivative_order=4))
-    yaw = builder.AddNamedSystem("yaw_reference", ConstantVectorSource([first.yaw_rad, 0.0, 0.0]))
-    desired = builder.AddNamedSystem("desired", Multiplexer([15, 3]))
+    desired = add_reference(builder=builder, position_trajectory=plan.trajectory,
+                            yaw_rad=first.yaw_rad)
     forces = builder.AddNamedSystem("external_forces", BatchedForceInjector(
         pulse_lists=[s.forces for s in scenarios]))
-    builder.Connect(trajectory.get_output_port(), desired.get_input_port(0))
-    builder.Connect(yaw.get_output_port(), desired.get_input_port(1))
-    builder.Connect(desired.get_output_port(), controller.get_desired_input_port())
+    builder.Connect(desired, controller.get_desired_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     builder.Connect(controller.get_rotor_thrusts_output_port(), plant.get_rotor_thrusts_input_port())
     builder.Connect(forces.get_external_force_output_port(), plant.get_external_force_input_port())
-    logged = {"state": plant.get_state_output_port(), "desired": desired.get_output_port(),
+    logged = {"state": plant.get_state_output_port(), "desired": desired,
               "attitude_error": controller.get_attitude_error_output_port(),
               "rotor_thrusts": controller.get_rotor_thrusts_output_port(),
               "external_force": forces.get_external_force_output_port()}
@@ -492,11 +489,18 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
         builder.Connect(estimator.get_external_force_estimate_rates_output_port(),
                         controller.get_external_force_estimate_rates_input_port())
         logged["external_force_estimate"] = estimator.get_external_force_estimate_output_port()
-    period = first.simulation.log_period_s
-    loggers = {name: LogVectorOutput(port, builder, period) for name, port in logged.items()}
+    # One logger of every signal side by side, as drake_quad.simulation.flight logs.
+    signals = builder.AddNamedSystem("logged_signals", Multiplexer([p.size() for p in logged.values()]))
+    columns, start = {}, 0
+    for index, (name, port) in enumerate(logged.items()):
+        builder.Connect(port, signals.get_input_port(index))
+        columns[name] = slice(start, start + port.size())
+        start += port.size()
+    logger = LogVectorOutput(signals.get_output_port(), builder, first.simulation.log_period_s)
     diagram = builder.Build()
     flight = FlightDiagram(diagram=diagram, plant=plant, controller=controller,
-                           force_injector=forces, loggers=loggers, force_estimator=estimator)
+                           force_injector=forces, logger=logger, log_columns=columns,
+                           force_estimator=estimator)
     x0 = np.concatenate([initial_state(s, plan.start) for s in scenarios])
     simulator = _make_simulator(flight, first, x0)
     root_context = simulator.get_mutable_context()
@@ -510,12 +514,10 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
     simulator.AdvanceTo(t_final)
     wall_time_s = time.perf_counter() - wall_start
 
-    signals = {}
-    for name, logger in loggers.items():
-        log = logger.FindLog(root_context)
-        signals[name] = (log.sample_times().copy(), log.data().T.copy())
-    t_s = signals["state"][0]
-    samples = min(len(data) for _, data in signals.values())
+    log = logger.FindLog(root_context)
+    t_s, data = log.sample_times().copy(), log.data().T
+    signals = {name: data[:, columns[name]] for name in columns}
+    samples = len(t_s)
     integrator = simulator.get_integrator()
     t_end = root_context.get_time()
     results = []
@@ -530,21 +532,17 @@ def simulate_batch(scenarios, controller_vehicles, plan, world) -> list:
         # a sample time is logged before the monitor stops the run): keep t <= t_collision.
         n = samples if collision is None else int(np.searchsorted(t_s[:samples], stop_s, side="right"))
         estimate = signals.get("external_force_estimate")
+        thrusts = signals["rotor_thrusts"][:n, 4 * i:4 * i + 4].copy()
         log = FlightLog(
-            t_s=t_s[:n], state=signals["state"][1][:n, 12 * i:12 * i + 12],
-            desired=signals["desired"][1][:n], attitude_error=signals["attitude_error"][1][:n, i],
-            rotor_thrusts_N=signals["rotor_thrusts"][1][:n, 4 * i:4 * i + 4],
-            external_force_W_N=signals["external_force"][1][:n, 3 * i:3 * i + 3],
-            external_force_estimate_W_N=None if estimate is None else estimate[1][:n, 3 * i:3 * i + 3])
+            t_s=t_s[:n], state=signals["state"][:n, 12 * i:12 * i + 12].copy(),
+            desired=signals["desired"][:n].copy(), attitude_error=signals["attitude_error"][:n, i].copy(),
+            rotor_thrusts_N=thrusts, rotor_thrust_commands_N=thrusts.copy(),
+            external_force_W_N=signals["external_force"][:n, 3 * i:3 * i + 3].copy(),
+            external_force_estimate_W_N=None if estimate is None else estimate[:n, 3 * i:3 * i + 3].copy())
         stats = SimulationStats(
             sim_duration_s=stop_s, planned_duration_s=t_final, wall_time_s=wall_time_s / size,
             realtime_factor=stop_s * size / wall_time_s if wall_time_s > 0 else float("inf"),
-            integrator=IntegratorStats(
-                name=scenario.simulator_config.integration_scheme,
-                target_accuracy=scenario.simulator_config.accuracy,
-                max_step_s=scenario.simulator_config.max_step_size,
-                steps=integrator.get_num_steps_taken(),
-                derivative_evaluations=integrator.get_num_derivative_evaluations()))
+            integrator=integrator_stats(scenario.simulator_config, integrator))
         results.append(BatchFlight(log=clip_to_limits(log, scenario.vehicle), collision=collision,
                                    error=None, stats=stats))
     return results

@@ -121,14 +121,23 @@ def fly_single(spec, configuration, index) -> dict:
 SHARED_KEYS = ("controller", "estimate_forces", "yaw_rad", "simulation", "simulator_config")
 
 
+# Vehicle fields that add rotor allocation or rotor dynamics to a single flight's Diagram.
+ROTOR_KEYS = ("rotor_thrust_min_N", "rotor_thrust_max_N", "motor_time_constant_s")
+
+
 def batchable(spec, configuration) -> bool:
     """Whether a configuration's flights can share one batched Diagram: one plan (no varied key
-    changes it), the se3 controller (the batched law), and no varied key among SHARED_KEYS."""
-    from drake_quad.campaign.spec import root_key
+    changes it), the se3 controller (the batched law), no varied key among SHARED_KEYS or
+    ROTOR_KEYS, and a vehicle without rotor limits or lag."""
+    from drake_quad.campaign.spec import configured_scenario, root_key
 
     if configuration.controller.name != "se3" or spec.varies_plan():
         return False
-    return not any(root_key(d.key) in SHARED_KEYS for d in spec.vary)
+    if any(root_key(d.key) in SHARED_KEYS or d.key.endswith(ROTOR_KEYS) for d in spec.vary):
+        return False
+    # The batched plant has neither the allocation nor the rotor lag a limited vehicle flies.
+    vehicle = configured_scenario(spec, configuration).vehicle
+    return not (vehicle.has_thrust_limits or vehicle.motor_time_constant_s > 0.0)
 
 
 def fly_batch(spec, configuration, indices) -> list:

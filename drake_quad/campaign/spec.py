@@ -40,7 +40,6 @@ between controllers are not sampling noise).
 
 import copy
 import dataclasses
-import json
 import math
 import pathlib
 import re

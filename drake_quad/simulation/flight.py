@@ -44,10 +44,16 @@ from drake_quad.planning.world import World, load_world
 from drake_quad.simulation.closed_loop import add_closed_loop, add_reference
 from drake_quad.simulation.forces import ExternalForceInjector
 from drake_quad.simulation.log import FlightLog
-from drake_quad.simulation.metrics import (Collision, FlightMetrics, IntegratorStats,
-                                           SimulationStats, flight_metrics)
+from drake_quad.simulation.metrics import (
+    Collision,
+    FlightMetrics,
+    SimulationStats,
+    flight_metrics,
+    integrator_stats,
+)
 from drake_quad.simulation.plant import QuadrotorPlant
 from drake_quad.simulation.scenario import LEGACY_SIMULATOR_KEYS, Scenario
+
 
 @dataclass
 class FlightDiagram:
@@ -382,12 +388,7 @@ def simulate(scenario, plan, world, *, duration_s=None, controller_vehicle=None,
         planned_duration_s=t_final,
         wall_time_s=wall_time_s,
         realtime_factor=sim_duration_s / wall_time_s if wall_time_s > 0 else math.inf,
-        integrator=IntegratorStats(
-            name=scenario.simulator_config.integration_scheme,
-            target_accuracy=scenario.simulator_config.accuracy,
-            max_step_s=scenario.simulator_config.max_step_size,
-            steps=integrator.get_num_steps_taken(),
-            derivative_evaluations=integrator.get_num_derivative_evaluations()))
+        integrator=integrator_stats(scenario.simulator_config, integrator))
     return log, monitor.collision, stats
 
 

@@ -45,6 +45,17 @@ class IntegratorStats:
     derivative_evaluations: int
 
 
+def integrator_stats(simulator_config, integrator) -> IntegratorStats:
+    """The IntegratorStats of a run: the scheme of `simulator_config` (Drake's SimulatorConfig)
+    and the counts of the Simulator's `integrator` after it."""
+    return IntegratorStats(
+        name=simulator_config.integration_scheme,
+        target_accuracy=simulator_config.accuracy,
+        max_step_s=simulator_config.max_step_size,
+        steps=integrator.get_num_steps_taken(),
+        derivative_evaluations=integrator.get_num_derivative_evaluations())
+
+
 @dataclass
 class SimulationStats:
     """How long a flight ran, in simulated and wall-clock time."""
