@@ -1,7 +1,7 @@
 """Campaign throughput: the bundled seed_case1_sweep (SE(3) + force estimator on seed case 1
 variations) with 1 and with 2 workers, each in a fresh folder, against the issue's targets.
 
-  python -m drake_quad_tools.bench_campaign [--flights 1000] [--batch-size 50] [--workers 1 2]
+  python -m drake_quad_tools.bench_campaign [--flights 1000] [--batch-size B] [--workers 1 2]
 
 Targets (idle 2-core machine): 1,000 flights in <= 60 s; 2 workers >= 1.8x the throughput of
 1 worker; peak resident memory per worker <= 1.5 GB; scheduling and idle <= 5% of worker time.
@@ -26,7 +26,7 @@ def run(flights: int, batch_size: int, workers: int) -> dict:
     from drake_quad.campaign.spec import load_campaign_spec, resolve_spec_path
 
     spec = load_campaign_spec(resolve_spec_path("seed_case1_sweep"))
-    spec = dataclasses.replace(spec, flights=flights, batch_size=batch_size)
+    spec = dataclasses.replace(spec, flights=flights, batch_size=batch_size or spec.batch_size)
     with tempfile.TemporaryDirectory() as folder:
         result = as_dict(run_campaign(spec, folder, workers=workers))
     result["flights_per_s"] = result["written_flights"] / result["wall_time_s"]
@@ -37,7 +37,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--flights", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=50)
+    parser.add_argument("--batch-size", type=int, default=None,
+                        help="flights per batched Diagram (default: the spec's)")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args(argv)
     results = {}
