@@ -49,7 +49,11 @@ def main(argv=None):
               f"real time in aggregate; cluster start {r['cluster_start_s']:.1f} s), "
               f"scheduling and idle {100 * r['overhead_fraction']:.1f}% of worker time, peak "
               f"worker memory {r['peak_worker_rss_bytes'] / 1e6:.0f} MB, "
-              f"{r['error_flights']} errors, {r['failed_flights']} unsuccessful")
+              f"{r['error_flights']} errors, {r['failed_flights']} unsuccessful; "
+              f"{r['cpu_s'] / max(r['written_flights'], 1):.3f} CPU s per flight in the workers")
+    cpu_per_flight = min(r["cpu_s"] / r["written_flights"] for r in results.values())
+    print(f"CPU time per flight {cpu_per_flight:.3f} s: 1,000 flights on two idle cores would "
+          f"take about {1000 * cpu_per_flight / 2:.0f} s of work per core")
     if 2 in results:
         r = results[2]
         wall_1000 = r["wall_time_s"] * 1000 / r["written_flights"]

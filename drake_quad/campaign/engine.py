@@ -68,6 +68,9 @@ class CampaignRun:
     interrupted: bool = False
     # Largest peak resident memory any worker reported (bytes).
     peak_worker_rss_bytes: int = 0
+    # Sum over tasks of their CPU time in the workers (s): on a loaded machine, where wall
+    # times stretch, CPU seconds per flight still say what an idle core would do.
+    cpu_s: float = 0.0
 
     @property
     def overhead_fraction(self) -> float:
@@ -244,6 +247,7 @@ def _run_tasks(client, spec, out_dir, schema, tasks, done, run, batched, progres
             try:
                 result = future.result()
                 rows, compute_s = result["rows"], result["compute_s"]
+                run.cpu_s += result["cpu_s"]
                 run.peak_worker_rss_bytes = max(run.peak_worker_rss_bytes,
                                                 result["peak_rss_bytes"])
             except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: record, go on.

@@ -177,9 +177,10 @@ def fly_task(spec, configuration_name: str, indices, *, batched: bool = True) ->
     """Flies flights `indices` of one configuration; the unit of work the engine sends.
 
     Returns {"rows": [...], "compute_s": wall time of the whole task in this process (s),
-    "peak_rss_bytes": this process's peak resident memory so far (bytes)}.
+    "cpu_s": its CPU time (s), "peak_rss_bytes": this process's peak resident memory so far
+    (bytes)}.
     """
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     configuration = spec.configuration(configuration_name)
     if batched and len(indices) > 1 and batchable(spec, configuration):
         rows = fly_batch(spec, configuration, list(indices))
@@ -188,4 +189,4 @@ def fly_task(spec, configuration_name: str, indices, *, batched: bool = True) ->
     # ru_maxrss is in kilobytes on Linux.
     peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return {"rows": rows, "compute_s": time.perf_counter() - start,
-            "peak_rss_bytes": peak_rss_bytes}
+            "cpu_s": time.process_time() - cpu_start, "peak_rss_bytes": peak_rss_bytes}
