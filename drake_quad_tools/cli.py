@@ -17,6 +17,7 @@ traceback.
 """
 
 import argparse
+import logging
 import math
 import os
 import sys
@@ -434,6 +435,12 @@ def fly_scenario_script(scenario_path, argv, *, description):
 
 def main(argv=None):
     args = make_parser().parse_args(argv)
+    # Drake's INFO lines (GCS rounding statistics, Meshcat's port) are not for the command's
+    # user; warnings and errors still show. `--meshcat` prints its own address. pydrake sets
+    # the `drake` logger's level when it is first imported, so import it before lowering it.
+    import pydrake.common  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
     try:
         return args.func(args)
     except InputError as e:

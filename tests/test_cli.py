@@ -172,6 +172,16 @@ def test_fly_with_html_says_nothing_about_meshcat(tmp_path):
     assert "Meshcat" not in output and "listening" not in output and "localhost" not in output
 
 
+def test_gcs_plan_prints_no_drake_info_lines(tmp_path):
+    # GcsTrajectoryOptimization logs its rounding statistics at INFO; the command hides them.
+    run = subprocess.run([sys.executable, "-m", "drake_quad_tools.cli", "plan", "seed_scene",
+                          "--planner", "gcs", "--resolution", "0.2", "--out", str(tmp_path)],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert "gcs over" in run.stdout
+    assert "INFO" not in run.stdout + run.stderr
+
+
 def test_bad_world_file_exits_2_without_traceback(tmp_path):
     world = tmp_path / "broken.txt"
     world.write_text("boundary 0 0 0 10 10 10\nblock 1 1 1 2 2\n")
