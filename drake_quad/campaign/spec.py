@@ -221,14 +221,12 @@ def scenario_display_name(ref: str) -> str:
 def resolve_spec_path(name_or_path) -> pathlib.Path:
     """A spec file as given when it exists, else the bundled campaign of that name
     (worlds/campaigns/, installed as drake_quad.worlds), else the path unchanged."""
-    import importlib.resources
-
-    from drake_quad.resources import DATA_PACKAGE
+    from drake_quad.resources import bundled_folder
 
     path = pathlib.Path(name_or_path)
     if path.exists() or path.parent != pathlib.Path("."):
         return path
-    folder = pathlib.Path(str(importlib.resources.files(DATA_PACKAGE))) / CAMPAIGNS_FOLDER
+    folder = bundled_folder(CAMPAIGNS_FOLDER)
     for candidate in (folder / path.name, folder / (path.name + ".yaml")):
         if candidate.is_file():
             return candidate
