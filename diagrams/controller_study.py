@@ -22,8 +22,8 @@ import yaml
 from drake_quad.outputs.files import write_text_atomic
 from drake_quad.resources import resolve_input
 from drake_quad.vehicle import load_vehicle
-from drake_quad_tools.study import (CONFIGURATIONS, StudyConfig, run_study, study_markdown, write_outputs,
-                                    write_plot)
+from drake_quad_tools.study import CONFIGURATIONS, StudyConfig, run_study
+from drake_quad_tools.study_report import study_markdown, write_outputs, write_plot
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 

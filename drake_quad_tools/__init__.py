@@ -7,5 +7,5 @@ solvers and studies. They import the library; the library never imports them.
   controller_timing.py       per-call and closed-loop timings of any controller
   profile_flight.py          cProfile of one flight: what Python runs per derivative evaluation
   reference.py               slow reference solvers the tests compare against
-  study.py                   the controller study
+  study.py, study_report.py  the controller study (its campaigns; its tables, findings and plot)
 """

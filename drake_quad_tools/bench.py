@@ -13,7 +13,6 @@ import numpy as np
 from drake_quad.resources import bundled_path
 from drake_quad_tools.bench_control import benchmark_evaluation_cost, benchmark_kernels
 from drake_quad_tools.bench_gcs import benchmark_gcs
-from drake_quad_tools.bench_vehicles import benchmark_feasibility, benchmark_limited_flight
 from drake_quad_tools.bench_planning import (
     benchmark_grid,
     benchmark_minsnap,
@@ -22,6 +21,7 @@ from drake_quad_tools.bench_planning import (
     benchmark_search,
     benchmark_search_worlds,
 )
+from drake_quad_tools.bench_vehicles import benchmark_feasibility, benchmark_limited_flight
 
 
 def benchmark_drake_cpp_hover(sim_duration_s: float, *, accuracy=1e-4, max_step_s=0.05):
@@ -177,7 +177,7 @@ def _rows(quick):
     yield (f"`drake-quad plan {process['scenario']}`, new process", f"{process['wall_s']:.2f} s", "<= 2 s",
            f"CPU {process['cpu_s']:.2f} s; plan() {process['plan_s']:.3f} s, outside it "
            f"{process['outside_plan_s']:.2f} s (start, imports, files); median of {process['runs']}")
-    yield (f"  its search, numba cache load included", f"{process['search_s']:.3f} s", "<= 0.4 s",
+    yield ("  its search, numba cache load included", f"{process['search_s']:.3f} s", "<= 0.4 s",
            f"first run (fills numba's cache) {process['first_run_s']:.2f} s")
 
     feasible = benchmark_feasibility(repeats=3 if quick else 5)

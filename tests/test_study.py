@@ -11,26 +11,32 @@ import sys
 import numpy as np
 import pytest
 
-from drake_quad.campaign.spec import (load_campaign_spec, resolve_scenario_path,
-                                      resolve_spec_path, spec_from_dict)
+from drake_quad.campaign.spec import (
+    load_campaign_spec,
+    resolve_scenario_path,
+    resolve_spec_path,
+    spec_from_dict,
+)
 from drake_quad.simulation.scenario import load_scenario
 from drake_quad_tools.study import (
     SEED_CASE1_PATH,
-    SWEEP_HEADER,
     WALL_TIME_KEYS,
     StudyConfig,
-    feedback_linearization_hover_offset_m,
-    hover_offset_m,
     perturbed_scenario,
     random_case,
     random_cases,
     run_serial,
     run_study,
     seed_cases_spec_data,
-    study_markdown,
     sweep_spec_data,
     sweep_tasks,
     without_wall_times,
+)
+from drake_quad_tools.study_report import (
+    SWEEP_HEADER,
+    feedback_linearization_hover_offset_m,
+    hover_offset_m,
+    study_markdown,
     write_outputs,
 )
 
